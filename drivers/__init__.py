@@ -1,0 +1,1 @@
+"""Wheel drivers: one narrow abstract class, every backend a plugin found by name or entry point."""

@@ -1,0 +1,3 @@
+from rpfd.cli import main
+
+raise SystemExit(main())

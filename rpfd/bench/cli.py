@@ -1,0 +1,29 @@
+"""``rpfd bench NAME``: the project's benchmarks, reported as figures (median, p95...)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+BENCHES = {
+    "tracking": "rpfd.bench.tracking",
+    "perception": "rpfd.bench.perception",
+    "pipeline": "rpfd.bench.pipeline",
+    "command": "rpfd.bench.command",
+}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    sub = p.add_subparsers(dest="bench", required=True, metavar="NAME")
+    for name, mod in BENCHES.items():
+        try:
+            m = importlib.import_module(mod)
+        except ModuleNotFoundError:
+            continue
+        sp = sub.add_parser(name, help=(m.__doc__ or "").strip().splitlines()[0])
+        m.add_arguments(sp)
+        sp.set_defaults(_bench_run=m.run)
+
+
+def run(args: argparse.Namespace) -> int:
+    return int(args._bench_run(args) or 0)

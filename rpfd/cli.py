@@ -1,0 +1,75 @@
+"""``rpfd`` command line: a table of subcommands, each a module imported only when used.
+
+Each command module exposes ``add_arguments(parser)`` and ``run(args) -> int``.
+User-facing problems (:class:`rpfd.errors.RpfdError`) print one line naming the
+file/field and exit non-zero, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from rpfd import __version__
+from rpfd.errors import RpfdError
+
+# name -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "run": ("rpfd.daemon.cli", "run the daemon on a robot profile (default: the simulated world)"),
+    "replay": ("rpfd.daemon.replay", "re-run the pipeline on a recorded MCAP log"),
+    "track": ("rpfd.tracking.cli", "track people in an observation file, write estimates"),
+    "eval": ("rpfd.evaluation", "score estimates against ground truth (ALE, recall, WLE)"),
+    "simulate-observations": ("rpfd.sim.scenario_cli", "generate observation + ground-truth sequences"),
+    "detect": ("rpfd.perception.cli", "detect people and joints in video/images, write observations"),
+    "models": ("rpfd.perception.models", "fetch, convert and verify the neural models"),
+    "data": ("rpfd.perception.data", "fetch the real test images and video into the data cache"),
+    "bench": ("rpfd.bench.cli", "benchmarks: tracking, perception, pipeline, command"),
+    "profile": ("rpfd.profile_cli", "check a robot profile or print every key with its default"),
+}
+
+
+def _top_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="rpfd",
+        description="Robot person-following daemon.",
+        epilog="commands:\n" + "\n".join(f"  {k:<23}{v[1]}" for k, v in COMMANDS.items()),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--version", action="version", version=f"rpfd {__version__}")
+    p.add_argument("command", choices=sorted(COMMANDS), metavar="COMMAND", help="see below")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    top = _top_parser()
+    if not argv or argv[0] in ("-h", "--help", "--version"):
+        top.parse_args(argv or ["--help"])
+        return 0
+    name = argv[0]
+    if name not in COMMANDS:
+        top.parse_args(argv[:1])  # argparse prints the choices and exits 2
+        return 2
+    module_name, help_text = COMMANDS[name]
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as e:
+        print(f"rpfd: error: command '{name}' is not available ({e})", file=sys.stderr)
+        return 2
+    parser = argparse.ArgumentParser(prog=f"rpfd {name}", description=help_text)
+    module.add_arguments(parser)
+    args = parser.parse_args(argv[1:])
+    try:
+        return int(module.run(args) or 0)
+    except RpfdError as e:
+        print(f"rpfd {name}: error: {e}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

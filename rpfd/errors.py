@@ -1,0 +1,26 @@
+"""Errors that the CLI turns into one clear line and a non-zero exit (no traceback)."""
+
+
+class RpfdError(Exception):
+    """Base class: a user-facing problem (bad file, bad field, missing model...)."""
+
+    exit_code = 2
+
+
+class ProfileError(RpfdError):
+    """A robot profile is invalid. The message names the file and the key path."""
+
+
+class InputFormatError(RpfdError):
+    """An input file is malformed. The message names the file, line and field."""
+
+    def __init__(self, message: str, *, path: str | None = None, line: int | None = None, field: str | None = None):
+        self.path, self.line, self.field = path, line, field
+        where = ""
+        if path is not None:
+            where += f"{path}"
+        if line is not None:
+            where += f":{line}"
+        if field is not None:
+            where += f": field '{field}'"
+        super().__init__(f"{where}: {message}" if where else message)

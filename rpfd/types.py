@@ -1,0 +1,140 @@
+"""Typed messages passed between the pipeline stages.
+
+Frames (REP-103): ``base_link`` x forward, y left, z up; ``odom`` fixed to the
+world where the daemon started; camera optical frame x right, y down, z forward.
+Keypoints are COCO-17, ``[u, v, confidence]`` in full-frame pixels, ``[0, 0, 0]``
+meaning "not seen".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+COCO17 = (
+    "nose", "left_eye", "right_eye", "left_ear", "right_ear",
+    "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
+    "left_wrist", "right_wrist", "left_hip", "right_hip",
+    "left_knee", "right_knee", "left_ankle", "right_ankle",
+)
+KP = {name: i for i, name in enumerate(COCO17)}
+
+
+@dataclass
+class Detection:
+    """One person seen in one image (perception output, tracking input).
+
+    box: [x1, y1, x2, y2] pixels; keypoints: (17, 3) [u, v, conf];
+    feature: optional appearance vector (identification input).
+    """
+
+    box: np.ndarray
+    score: float
+    keypoints: np.ndarray
+    feature: np.ndarray | None = None
+
+    @property
+    def center_u(self) -> float:
+        return 0.5 * float(self.box[0] + self.box[2])
+
+    @property
+    def width(self) -> float:
+        return float(self.box[2] - self.box[0])
+
+
+@dataclass
+class Pose2D:
+    """Planar pose of base_link in odom (m, m, rad)."""
+
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+
+    def to_odom(self, x: float, y: float) -> tuple[float, float]:
+        """A point given in base_link -> odom."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        return self.x + c * x - s * y, self.y + s * x + c * y
+
+    def to_base(self, x: float, y: float) -> tuple[float, float]:
+        """A point given in odom -> base_link."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        dx, dy = x - self.x, y - self.y
+        return c * dx + s * dy, -s * dx + c * dy
+
+    def rotation(self) -> np.ndarray:
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        return np.array([[c, -s], [s, c]])
+
+
+@dataclass
+class FrameObservations:
+    """All detections of one image, with the robot's odometry when known."""
+
+    t: float
+    detections: list[Detection]
+    odom: Pose2D | None = None
+    target: int | None = None  # index into detections naming the person to follow
+    image_size: tuple[int, int] | None = None  # (width, height)
+
+
+@dataclass
+class Track:
+    """A tracked person (tracking output). Position/velocity in odom."""
+
+    track_id: int
+    x: float
+    y: float
+    vx: float
+    vy: float
+    cov: np.ndarray  # 2x2 position covariance, odom
+    confirmed: bool
+    hits: int
+    misses: int
+    box: np.ndarray | None = None  # last associated detection box [x1,y1,x2,y2]
+    detection_index: int | None = None  # index of the detection associated this frame
+    feature: np.ndarray | None = None  # appearance vector of that detection
+    keypoints: np.ndarray | None = None  # keypoints of that detection
+
+
+@dataclass
+class TargetEstimate:
+    """The person to follow, in base_link at the frame's time (identification output)."""
+
+    t: float
+    track_id: int | None
+    x: float | None = None
+    y: float | None = None
+    vx: float | None = None
+    vy: float | None = None
+    cov: np.ndarray | None = None
+    box: np.ndarray | None = None
+    state: str = "initial"
+    confidence: float = 0.0
+
+    @property
+    def found(self) -> bool:
+        return self.track_id is not None and self.x is not None
+
+
+@dataclass
+class Twist:
+    """Body velocity command in base_link: vx, vy (m/s), wz (rad/s)."""
+
+    vx: float = 0.0
+    vy: float = 0.0
+    wz: float = 0.0
+
+    @staticmethod
+    def zero() -> "Twist":
+        return Twist()
+
+
+@dataclass
+class Odometry:
+    """Wheel odometry from a driver: pose in odom and body twist."""
+
+    t: float
+    pose: Pose2D = field(default_factory=Pose2D)
+    twist: Twist = field(default_factory=Twist)
