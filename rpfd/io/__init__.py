@@ -1,0 +1,13 @@
+"""File formats: observations (``rpfd.observations/1``), ground truth and estimates (REFERENCE.md sec. 3)."""
+
+from rpfd.io.observations import (
+    EstimateFrame, EstimateWriter, GroundTruth, GroundTruthWriter, ObservationReader, ObservationWriter,
+    TargetTruth, TrackOut, read_estimates, read_ground_truth, read_observations, write_estimates,
+    write_ground_truth, write_observations,
+)
+
+__all__ = [
+    "EstimateFrame", "EstimateWriter", "GroundTruth", "GroundTruthWriter", "ObservationReader",
+    "ObservationWriter", "TargetTruth", "TrackOut", "read_estimates", "read_ground_truth",
+    "read_observations", "write_estimates", "write_ground_truth", "write_observations",
+]

@@ -1,7 +1,178 @@
-"""Profile section of this stage (placeholder until the stage lands)."""
+"""Profile section ``tracker``: every parameter of the tracking stage.
+
+Each key has its default, its bounds and a description (``rpfd profile --doc``
+prints them). Sub-sections follow the pipeline of the paper, section III:
+``joints`` (III-A, observation), ``prior`` (III-B, eq. 2), ``ukf`` (III-C,
+eq. 4-5), ``association`` (III-D, eq. 6-7), ``lifecycle`` (birth / confirmation /
+deletion) and ``single_joint`` (the Koide 2020 baseline).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
 
 from rpfd.config import Section
 
 
+class JointsConfig(Section):
+    """Joint observations from COCO-17 keypoints and the person box (paper III-A)."""
+
+    min_confidence: float = Field(0.3, ge=0.0, le=1.0, description="keypoint confidence below which a keypoint is not seen")
+    border_margin_px: float = Field(
+        3.0, ge=0.0, le=100.0,
+        description="keypoints / box edges closer than this to the image border are rejected (cut by the border)")
+    pair_max_dv_frac: float = Field(
+        0.25, ge=0.0, le=2.0,
+        description="a left/right pair whose v differ by more than this fraction of the box height keeps the side "
+                    "with higher confidence only (one side is a mis-detection)")
+    sigma_px: tuple[float, float, float, float] = Field(
+        (3.0, 3.0, 3.0, 3.0), description="pixel noise std of neck, hip, knee, ankle keypoints, constant part, px")
+    sigma_rel: float = Field(
+        0.012, ge=0.0, le=0.5, description="keypoint pixel noise std per px of box height (detector error scales with size)")
+    sigma_height_m: tuple[float, float, float, float] = Field(
+        (0.03, 0.03, 0.04, 0.05),
+        description="std of the joint's height about its prior (posture, sway; ankle: up to 10 cm swing), m")
+    sigma_horizontal_m: tuple[float, float, float, float] = Field(
+        (0.06, 0.05, 0.06, 0.08),
+        description="std of the joint's horizontal offset from the person location (lean, stride), m")
+    single_side_extra_m: float = Field(
+        0.12, ge=0.0, le=0.5,
+        description="extra lateral std when u comes from one side of a pair only and the box is cut, m")
+    use_box_bottom: bool = Field(True, description="use the box bottom edge as a sole-on-ground cue (Hoiem 2008)")
+    bottom_sigma_px: float = Field(3.0, ge=0.1, le=100.0, description="pixel noise std of the box bottom edge, constant part, px")
+    box_sigma_rel: float = Field(0.025, ge=0.0, le=0.5, description="box top/bottom edge noise std per px of box height")
+    bottom_toward_camera_m: float = Field(
+        0.06, ge=0.0, le=0.5,
+        description="the box bottom is the nearest sole point: this far in front of the person location, m")
+    bottom_sigma_horizontal_m: float = Field(0.07, ge=0.0, le=1.0, description="horizontal std of that sole point, m")
+    bottom_sigma_height_m: float = Field(0.03, ge=0.0, le=0.5, description="height std of the lowest sole point, m")
+    bottom_max_below_ankle_frac: float = Field(
+        0.12, ge=0.0, le=1.0,
+        description="the box bottom is a ground cue only when it lies within this fraction of the box height "
+                    "below the lowest confident ankle (otherwise legs are occluded or the box is wrong)")
+    use_box_top: bool = Field(True, description="use the box top edge (head top, at stature) when the border does not cut it")
+    top_sigma_px: float = Field(3.0, ge=0.1, le=100.0, description="pixel noise std of the box top edge, constant part, px")
+    top_sigma_height_m: float = Field(0.04, ge=0.0, le=0.5, description="height std of the head top about stature, m")
+    use_box_width: bool = Field(True, description="use the box width as a range cue, w = fx * M_W / z (eq. 6)")
+    width_rel_sigma: float = Field(
+        0.15, ge=0.01, le=1.0, description="relative std of the box width about fx * M_W / z (arm swing, pose)")
+    width_ref_height_frac: float = Field(
+        0.7, ge=0.0, le=1.0,
+        description="height, as a fraction of stature, of the body point whose depth z scales w (the widest part, "
+                    "arms and shoulders)")
+
+
+class PriorConfig(Section):
+    """Per-person prior model M_J of eq. 2 (joint heights, width), fitted by robust least squares."""
+
+    stature_default_m: float = Field(1.70, ge=1.0, le=2.2, description="stature assumed before a person is seen whole, m")
+    stature_sigma_m: float = Field(0.10, gt=0.0, le=1.0, description="std of the population stature prior (weak), m")
+    stature_bounds_m: tuple[float, float] = Field((1.0, 2.15), description="bounds of the fitted stature, m")
+    ratios: tuple[float, float, float, float] = Field(
+        (0.82, 0.53, 0.285, 0.04),
+        description="anthropometric neck, hip, knee, ankle heights as fractions of stature (weak prior)")
+    ratio_sigma: float = Field(0.02, gt=0.0, le=0.5, description="std of each height ratio about its prior, of stature")
+    width_default_m: float = Field(0.56, ge=0.2, le=1.5, description="person width M_W before a fit, m (public code 0.56)")
+    width_sigma_m: float = Field(0.10, gt=0.0, le=1.0, description="std of the person width prior, m")
+    width_bounds_m: tuple[float, float] = Field((0.25, 1.2), description="bounds of the fitted person width, m")
+    window: int = Field(60, ge=3, le=500, description="frames (sole + >= 2 joints seen) kept per person for the fit")
+    window_bands_m: tuple[float, ...] = Field(
+        (1.0, 2.0, 3.5),
+        description="range band edges of the fit window, m: each band keeps window / n_bands frames, so the close "
+                    "views (steep sole ray: they fix the scale with a low camera) are not forgotten")
+    fit_frames: int = Field(
+        16, ge=3, le=500,
+        description="frames of the window used by one fit, spread over the bands, newest included (bounds its cost)")
+    min_frames: int = Field(5, ge=1, le=500, description="such frames needed before the first fit")
+    refit_every: int = Field(10, ge=1, le=1000, description="refit after this many new such frames (the gap doubles after each refit, up to 16x)")
+    loss: Literal["soft_l1", "huber", "cauchy", "linear"] = Field("soft_l1", description="robust loss of the fit")
+    loss_scale: float = Field(2.0, gt=0.0, le=100.0, description="residual (in noise std) where the robust loss bends")
+    max_nfev: int = Field(60, ge=5, le=10000, description="maximum function evaluations of one fit")
+    max_fits_per_frame: int = Field(1, ge=1, le=100, description="prior fits run per frame at most (others wait): bounds latency")
+    recenter: bool = Field(True, description="after a refit move the track to the fit's current-frame location")
+
+    @model_validator(mode="after")
+    def _check(self) -> "PriorConfig":
+        lo, hi = self.stature_bounds_m
+        if not lo < self.stature_default_m < hi:
+            raise ValueError("stature_default_m must lie inside stature_bounds_m")
+        lo, hi = self.width_bounds_m
+        if not lo < self.width_default_m < hi:
+            raise ValueError("width_default_m must lie inside width_bounds_m")
+        r = self.ratios
+        if not r[0] > r[1] > r[2] > r[3] >= 0.0:
+            raise ValueError("ratios must decrease: neck > hip > knee > ankle >= 0")
+        if self.min_frames > self.window:
+            raise ValueError("min_frames must not exceed window")
+        return self
+
+
+class UkfConfig(Section):
+    """One UKF per person, state [x, y, vx, vy] in odom (paper III-C)."""
+
+    accel_std: float = Field(
+        1.0, gt=0.0, le=20.0, description="white-acceleration std of the constant-velocity model, m/s^2")
+    max_speed: float = Field(3.0, gt=0.0, le=20.0, description="person speeds above this are clamped, m/s")
+    init_vel_std: float = Field(0.8, gt=0.0, le=10.0, description="initial velocity std, m/s")
+    init_pos_min_std: float = Field(0.05, gt=0.0, le=5.0, description="lower bound of the initial position std, m")
+    alpha: float = Field(0.5, gt=0.0, le=1.0, description="Merwe sigma-point spread alpha")
+    beta: float = Field(2.0, ge=0.0, le=10.0, description="Merwe beta (2 is optimal for Gaussians)")
+    kappa: float = Field(0.0, ge=-3.0, le=10.0, description="Merwe kappa")
+    gate_prob: float = Field(
+        0.999, gt=0.5, lt=1.0, description="per-cue Mahalanobis gate: chi-square probability; cues outside are rejected")
+    max_dt: float = Field(1.0, gt=0.0, le=10.0, description="a larger time step is clamped (dropped frames), s")
+
+
+class AssociationConfig(Section):
+    """Detection-to-track association in box space (paper III-D, eq. 6-7), solved optimally."""
+
+    edge_sigma_px: float = Field(6.0, gt=0.0, le=200.0, description="pixel std of a box side edge about its expectation")
+    edge_rel_sigma: float = Field(0.10, ge=0.0, le=1.0, description="extra edge std as a fraction of the expected width")
+    bottom_sigma_px: float = Field(8.0, gt=0.0, le=200.0, description="pixel std of the box bottom about the ground point")
+    gate_prob: float = Field(0.9999, gt=0.5, lt=1.0, description="chi-square probability of the association gate")
+    use_bottom: bool = Field(True, description="also compare the box bottom with the projected ground point")
+    birth_iou: float = Field(
+        0.3, ge=0.0, le=1.0, description="an unmatched detection overlapping a track's box above this IoU spawns no track")
+    birth_min_dist_m: float = Field(
+        0.35, ge=0.0, le=5.0, description="an unmatched detection located closer than this to a track spawns no track, m")
+    min_score: float = Field(0.2, ge=0.0, le=1.0, description="detections with a lower score are ignored")
+
+
+class LifecycleConfig(Section):
+    """Track birth, confirmation and deletion."""
+
+    confirm_hits: int = Field(3, ge=1, le=100, description="hits needed before a track is confirmed")
+    max_misses: int = Field(15, ge=1, le=10000, description="a confirmed track is deleted after this many consecutive misses")
+    tentative_max_misses: int = Field(2, ge=1, le=1000, description="a tentative track is deleted after this many consecutive misses")
+    max_pos_std_m: float = Field(1.5, gt=0.0, le=100.0, description="a track whose position std exceeds this is deleted, m")
+    merge_dist_m: float = Field(0.25, ge=0.0, le=5.0, description="two tracks closer than this ...")
+    merge_frames: int = Field(5, ge=1, le=1000, description="... for this many frames in a row: the younger is deleted")
+    max_range_m: float = Field(15.0, gt=0.5, le=100.0, description="detections located beyond this range spawn no track, m")
+
+
+class SingleJointConfig(Section):
+    """Single-joint baseline (Koide 2020): neck (+ ankle), state [x, y, h, vx, vy] in odom."""
+
+    use_ankle: bool = Field(
+        False, description="also use the ankle, taken on the ground (h = 0), when it is seen; off by default: with "
+                            "a 0.19 m camera the ankle bone (~7 cm up) read as h = 0 biases range by ~+50 %")
+    r_px2: float = Field(100.0, gt=0.0, le=1e4, description="measurement variance per pixel coordinate, px^2")
+    neck_height_default_m: float = Field(1.40, ge=0.5, le=2.0, description="initial neck height (public code 1.4), m")
+    neck_height_std_m: float = Field(0.15, gt=0.0, le=1.0, description="initial neck height std, m")
+    height_process_std: float = Field(0.01, ge=0.0, le=1.0, description="random-walk std of the neck height per sqrt(s), m")
+    gate_px: float = Field(80.0, gt=0.0, le=1000.0, description="association gate on the neck pixel distance, px")
+
+
 class TrackerConfig(Section):
     """Tracking (people location, UKF, association) parameters."""
+
+    method: Literal["visible-joint", "single-joint"] = Field(
+        "visible-joint", description="tracking method: the paper's visible-joint tracker or the single-joint baseline")
+    joints: JointsConfig = Field(default_factory=JointsConfig, description="joint observations (paper III-A)")
+    prior: PriorConfig = Field(default_factory=PriorConfig, description="per-person prior model M_J (eq. 2)")
+    ukf: UkfConfig = Field(default_factory=UkfConfig, description="UKF per person (paper III-C)")
+    association: AssociationConfig = Field(default_factory=AssociationConfig, description="association (eq. 6-7)")
+    lifecycle: LifecycleConfig = Field(default_factory=LifecycleConfig, description="track birth / deletion")
+    single_joint: SingleJointConfig = Field(default_factory=SingleJointConfig, description="single-joint baseline")

@@ -1,0 +1,201 @@
+"""Daemon pipeline: frame-to-command latency (sim, recorded frames + real detector) and memory over a sim soak.
+
+Latency of a frame = from its arrival in the daemon (stamped by the source task) to the
+first control command computed on the estimate made from it; it includes perception
+(executor), tracking + identification, and the wait for the next control tick (up to
+1 / control_hz). ``frame->estimate`` is the same without that wait.
+
+    rpfd bench pipeline                      # all three, soak 10 simulated minutes
+    rpfd bench pipeline --only sim --seconds 20
+    rpfd bench pipeline --only frames [--log LOG.mcap]   # default: vtest.avi at 640x480
+    rpfd bench pipeline --only soak --minutes 10
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rpfd.bench.stats import summarize_ms
+
+_REPO = Path(__file__).resolve().parents[2]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--only", choices=("sim", "frames", "soak"), action="append",
+                   help="run only these parts (repeatable); default all")
+    p.add_argument("--seconds", type=float, default=30.0, help="sim / frames latency runs: seconds (default 30)")
+    p.add_argument("--minutes", type=float, default=10.0, help="soak: simulated minutes (default 10)")
+    p.add_argument("--log", help="frames: an rpfd MCAP log with images (default: make one from vtest.avi, 640x480)")
+    p.add_argument("--profile", default=str(_REPO / "configs" / "sim.yaml"), help="profile (default configs/sim.yaml)")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        pages = int(f.read().split()[1])
+    return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
+def _run(daemon, virtual: bool, sampler=None):
+    from rpfd.daemon import clock
+
+    async def main():
+        loop = asyncio.get_running_loop()
+        task = loop.create_task(sampler(loop)) if sampler else None
+        try:
+            return await daemon.run()
+        finally:
+            if task:
+                task.cancel()
+
+    return clock.run(main(), virtual=virtual)
+
+
+def bench_sim(profile_path: str, seconds: float, tmp: Path) -> dict:
+    from rpfd.daemon.pipeline import Daemon
+    from rpfd.profile import load_profile
+
+    prof = load_profile(profile_path)
+    prof.sim.duration_s = seconds
+    prof.sim.realtime = True  # wall clock: tracking costs real time
+    prof.logging.directory = str(tmp / "sim")
+    d = Daemon(prof, install_signals=False, virtual_clock=False)
+    res = _run(d, virtual=False)
+    lat = summarize_ms(d.control.latencies)
+    est = summarize_ms(d.estimate_latencies)
+    return {"frame_to_command": lat, "frame_to_estimate": est, "frames": res.summary["frames"],
+            "dropped": res.summary["frames_dropped"], "sim": res.summary.get("sim")}
+
+
+def make_frames_log(out: Path, seconds: float) -> Path:
+    """An rpfd log of real frames: vtest.avi (pedestrians, 10 fps) resized to 640x480."""
+    import cv2
+
+    from rpfd.daemon.config import LoggingConfig
+    from rpfd.mcaplog import messages as M
+    from rpfd.mcaplog.writer import McapLogger
+    from rpfd.profile import load_profile
+
+    try:
+        from rpfd.perception.data import data_path
+
+        video = Path(data_path("vtest.avi"))
+    except Exception:
+        video = Path.home() / ".cache" / "rpfd" / "data" / "vtest.avi"
+    if not video.is_file():
+        raise SystemExit(f"bench pipeline: {video} missing; run `rpfd data fetch` (scripts/setup.sh does)")
+    cap = cv2.VideoCapture(str(video))
+    fps = cap.get(cv2.CAP_PROP_FPS) or 10.0
+    cam = load_profile(None).camera.model()
+    lg = McapLogger(LoggingConfig(directory=str(out.parent), jpeg_quality=90), path=out, blocking=True).start()
+    n = int(seconds * fps)
+    for k in range(n):
+        ok, img = cap.read()
+        if not ok:
+            cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
+            ok, img = cap.read()
+        img = cv2.resize(img, (640, 480), interpolation=cv2.INTER_AREA)
+        t_ns = int(round(k / fps * 1e9))
+        if k == 0:
+            lg.log("/camera/calibration", t_ns, M.calibration(t_ns, cam))
+        lg.log_image(t_ns, img, k)
+    lg.close()
+    return out
+
+
+def bench_frames(profile_path: str, seconds: float, log: str | None, tmp: Path) -> dict:
+    from drivers.config import DriverConfig
+    from drivers.mock import MockDriver
+    from rpfd.daemon.pipeline import Daemon
+    from rpfd.profile import load_profile
+
+    path = Path(log) if log else make_frames_log(tmp / "frames.mcap", seconds)
+    prof = load_profile(profile_path)
+    from rpfd.daemon.config import SourceConfig
+
+    # paced as the camera delivered them (realtime), perception re-run on the images
+    prof.source = SourceConfig(kind="mcap", path=str(path), mcap_from="frames", realtime=True)
+    prof.logging.directory = str(tmp / "frames-out")
+    prof.daemon.duration_s = seconds + 5.0
+    d = Daemon(prof, driver=MockDriver(DriverConfig(name="mock")), install_signals=False)
+    t0 = time.monotonic()
+    res = _run(d, virtual=False)
+    perc = d.health.stages.get("frames")
+    return {"log": str(path), "frame_to_command": summarize_ms(d.control.latencies),
+            "frame_to_estimate": summarize_ms(d.estimate_latencies),
+            "frame_step": summarize_ms(list(perc.durations)) if perc else {}, "frames": res.summary["frames"],
+            "dropped": res.summary["frames_dropped"], "wall_s": round(time.monotonic() - t0, 1),
+            "detector": prof.perception.detector}
+
+
+def bench_soak(profile_path: str, minutes: float, tmp: Path) -> dict:
+    from rpfd.daemon.pipeline import Daemon
+    from rpfd.profile import load_profile
+
+    prof = load_profile(profile_path)
+    prof.sim.duration_s = minutes * 60.0
+    prof.sim.realtime = False
+    prof.logging.directory = str(tmp / "soak")
+    prof.logging.rotate_mb = 200.0
+    prof.logging.keep_files = 2  # the soak measures the process, not the disk
+    samples: list[tuple[float, float]] = []
+
+    async def sampler(loop):
+        while True:
+            samples.append((loop.time(), _rss_mb()))
+            await asyncio.sleep(10.0)
+
+    d = Daemon(prof, install_signals=False, virtual_clock=True)
+    t0 = time.monotonic()
+    res = _run(d, virtual=True, sampler=sampler)
+    rss = np.asarray([m for _, m in samples])
+    t = np.asarray([s for s, _ in samples])
+    warm = rss[t >= min(60.0, t[-1] / 2)]  # after the first simulated minute (imports, caches, first file)
+    growth = (warm[-1] - warm[0]) / warm[0] * 100.0 if warm.size >= 2 else float("nan")
+    return {"sim_minutes": minutes, "wall_s": round(time.monotonic() - t0, 1), "rss_mb_start": float(warm[0]),
+            "rss_mb_end": float(warm[-1]), "rss_mb_max": float(warm.max()), "growth_pct": float(growth),
+            "samples": len(rss), "frames": res.summary["frames"], "sim": res.summary.get("sim")}
+
+
+def run(args: argparse.Namespace) -> int:
+    parts = args.only or ["sim", "frames", "soak"]
+    out: dict = {"load_average": os.getloadavg(), "cpus": os.cpu_count()}
+    with tempfile.TemporaryDirectory(prefix="rpfd-bench-") as td:
+        tmp = Path(td)
+        if "sim" in parts:
+            out["sim"] = bench_sim(args.profile, args.seconds, tmp)
+        if "frames" in parts:
+            out["frames"] = bench_frames(args.profile, args.seconds, args.log, tmp)
+        if "soak" in parts:
+            out["soak"] = bench_soak(args.profile, args.minutes, tmp)
+    out["load_average_end"] = os.getloadavg()
+    if args.json:
+        print(json.dumps(out, indent=2, default=float))
+        return 0
+    print(f"rpfd bench pipeline  (cpus {out['cpus']}, load average {out['load_average'][0]:.1f} -> "
+          f"{out['load_average_end'][0]:.1f})")
+    for name in ("sim", "frames"):
+        if name in out:
+            r = out[name]
+            fc, fe = r["frame_to_command"], r["frame_to_estimate"]
+            label = "sim (real time)" if name == "sim" else "recorded 640x480 frames + real detector"
+            print(f"  {label}: {r['frames']} frames, {r['dropped']} dropped")
+            if fc.get("n"):
+                print(f"    frame->command  p50 {fc['median_ms']:.1f} ms  p95 {fc['p95_ms']:.1f} ms  "
+                      f"p99 {fc['p99_ms']:.1f} ms  (n {fc['n']})")
+            if fe.get("n"):
+                print(f"    frame->estimate p50 {fe['median_ms']:.1f} ms  p95 {fe['p95_ms']:.1f} ms  "
+                      f"p99 {fe['p99_ms']:.1f} ms")
+    if "soak" in out:
+        s = out["soak"]
+        print(f"  soak: {s['sim_minutes']:.0f} simulated min in {s['wall_s']:.0f} s wall; RSS {s['rss_mb_start']:.1f} -> "
+              f"{s['rss_mb_end']:.1f} MB (max {s['rss_mb_max']:.1f}), growth {s['growth_pct']:+.1f} %")
+    return 0

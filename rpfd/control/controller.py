@@ -1,0 +1,339 @@
+"""The following controller: keep the target person at a desired distance and bearing.
+
+Input: the latest :class:`rpfd.types.TargetEstimate` (base_link at the frame's time;
+``vx, vy`` = the person's ground velocity expressed in base_link axes), the clock
+``now`` (same clock as ``TargetEstimate.t``) and optionally the wheel odometry.
+Output: a :class:`rpfd.types.Twist`. Call :meth:`FollowController.update` every
+control tick with the latest estimate (repeating the same estimate is expected: it
+is extrapolated, see below); ``None`` or ``found == False`` means the target is lost.
+
+**Prediction.** An estimate is moved into odom with the robot pose at its time
+(odometry history, linear interpolation), extrapolated at constant velocity for
+``a = min(now - t, prediction_horizon_s)`` and brought back into base_link with the
+current pose::
+
+    p_odom = T(t) p_base,   p_odom(now) = p_odom + a v_odom,   p = T(now)^-1 p_odom(now)
+
+**Differential base** (feedback linearisation of range d and bearing theta of the
+person relative to the robot, robot speed v, yaw rate w, person velocity (vpx, vpy))::
+
+    d' = (x (vpx - v) + y vpy) / d                            (range rate)
+    theta' = (x vpy - y (vpx - v)) / d^2 - w                  (bearing rate)
+    w* = k_bearing (theta - beta) + f (x vpy - y (vpx - v)) / d^2
+    v* = g(theta - beta) [k_distance db(d - d_f) + f (x vpx + y vpy) / d]
+
+with f the velocity feed-forward fraction, ``db(e) = e clip((|e| - b) / b, 0, 1)`` a dead band
+of width b = ``distance_deadband_m`` without bias beyond 2b, the person velocity banded the
+same way by ``standing_speed_mps``, and ``g`` fading from 1 (on bearing) to 0
+at ``bearing_gate_deg`` (turn in place first; the public code only moves forward
+under 45 deg).
+
+**Holonomic base** (Dingo-O): with the person wanted at ``p* = d_f (cos beta, sin beta)``
+and ``e = p - p*`` split along the line of sight (radial r, tangential t)::
+
+    v* = k_distance e_r u_r + k_lateral e_t u_t + f v_p,   w* as above (keeps the camera on the person)
+
+(strafing and turning both reduce the bearing error; they push the same way).
+
+**Minimum distance.** The approach speed along the line of sight is limited so that
+the robot can stop, with reaction time tau and deceleration a, before ``min_distance_m``::
+
+    v tau + v^2 / (2 a) <= d - d_min   =>   v <= -a tau + sqrt((a tau)^2 + 2 a (d - d_min))
+
+and is never positive closer than ``min_distance_m`` (negative down to
+``-max_reverse_mps`` with ``back_off``).
+
+**Smoothing.** The desired twist is tracked through a jerk- and acceleration-limited
+filter (per linear vector and angular axis)::
+
+    a* = clip((v* - v) / response_time, |a| <= min(a_max, sqrt(2 j_max |v* - v|))),   a += clip(a* - a, |.| <= j_max dt),   v += a dt
+
+**Lost target / beyond range**: v* = 0, w* = 0 reached at ``lost_decel_mps2``; once
+stopped (lost only) and after ``search_delay_s``, turn toward the last bearing at
+``search_angular_rads`` for at most ``search_timeout_s``, then stay stopped.
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_left
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from rpfd.control.config import ControllerConfig
+from rpfd.types import Odometry, Pose2D, TargetEstimate, Twist
+
+
+def _wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def _soft_band(e: float, band: float) -> float:
+    """Continuous dead band without bias: 0 for |e| <= band, e for |e| >= 2 band, linear in between."""
+    if band <= 0.0:
+        return e
+    return e * min(1.0, max(0.0, (abs(e) - band) / band))
+
+
+def _soft_band_vec(v: np.ndarray, band: float) -> np.ndarray:
+    n = float(np.linalg.norm(v))
+    if band <= 0.0 or n == 0.0:
+        return v
+    return v * min(1.0, max(0.0, (n - band) / band))
+
+
+def _clip_norm(v: np.ndarray, limit: float) -> np.ndarray:
+    n = float(np.linalg.norm(v))
+    return v * (limit / n) if n > limit else v
+
+
+@dataclass
+class ControllerInfo:
+    """What the controller decided this tick (logged by the daemon)."""
+
+    mode: str = "idle"  # idle, following, too_close, out_of_range, lost, searching
+    distance: float | None = None
+    bearing: float | None = None
+    desired: Twist | None = None
+    target_age_s: float | None = None
+
+
+class _JerkLimited:
+    """Velocity tracker with acceleration and jerk limits (vector or scalar axis)."""
+
+    def __init__(self, dim: int):
+        self.v = np.zeros(dim)
+        self.a = np.zeros(dim)
+
+    def reset(self) -> None:
+        self.v[:] = 0.0
+        self.a[:] = 0.0
+
+    def step(self, v_des: np.ndarray, dt: float, tau: float, a_max: float, j_max: float,
+             v_max: float) -> np.ndarray:
+        if dt <= 0.0:
+            return self.v.copy()
+        dv = v_des - self.v
+        n = float(np.linalg.norm(dv))
+        # |a| <= sqrt(2 j |dv|): the acceleration can fade to zero, within the jerk limit, by the set point;
+        # |a| >= a_floor near it, so the set point is reached in finite time instead of exponentially
+        a_lim = min(a_max, math.sqrt(2.0 * j_max * n))
+        a_floor = min(0.1 * a_max, 0.5 * j_max * dt, n / dt)  # the last step lands exactly, within the jerk limit
+        mag = min(max(n / max(tau, dt), a_floor), a_lim)
+        a_des = dv * (mag / n) if n > 0 else np.zeros_like(dv)
+        da = _clip_norm(a_des - self.a, j_max * dt)
+        self.a = _clip_norm(self.a + da, a_max)
+        self.v = _clip_norm(self.v + self.a * dt, v_max)
+        return self.v.copy()
+
+
+class FollowController:
+    """Person-following controller for a differential (``"diff"``) or holonomic base."""
+
+    def __init__(self, cfg: ControllerConfig, base: str = "diff"):
+        if base not in ("diff", "holonomic"):
+            raise ValueError(f"base must be 'diff' or 'holonomic', got {base!r}")
+        self.cfg, self.base = cfg, base
+        self._lin = _JerkLimited(2)
+        self._ang = _JerkLimited(1)
+        self._odom_hist: deque[tuple[float, Pose2D]] = deque(maxlen=256)
+        self.info = ControllerInfo()
+        self.reset()
+
+    def reset(self) -> None:
+        self._lin.reset()
+        self._ang.reset()
+        self._odom_hist.clear()
+        self._last_now: float | None = None
+        self._est_t: float | None = None  # time of the estimate held
+        self._p_odom: np.ndarray | None = None
+        self._v_odom = np.zeros(2)
+        self._last_bearing = 0.0
+        self._out_of_range = False
+        self._stopped_since: float | None = None
+        self._search_started: float | None = None
+        self._lost = True
+        self.info = ControllerInfo()
+
+    # ---- target bookkeeping ------------------------------------------------------------------
+    def _pose_at(self, t: float) -> Pose2D:
+        h = self._odom_hist
+        if not h:
+            return Pose2D()
+        times = [x[0] for x in h]
+        i = bisect_left(times, t)
+        if i <= 0:
+            return h[0][1]
+        if i >= len(h):
+            return h[-1][1]
+        (t0, p0), (t1, p1) = h[i - 1], h[i]
+        s = 0.0 if t1 <= t0 else (t - t0) / (t1 - t0)
+        return Pose2D(p0.x + s * (p1.x - p0.x), p0.y + s * (p1.y - p0.y), p0.yaw + s * _wrap(p1.yaw - p0.yaw))
+
+    def _accept(self, target: TargetEstimate) -> None:
+        pose = self._pose_at(target.t)
+        self._p_odom = np.array(pose.to_odom(float(target.x), float(target.y)))
+        v = np.array([target.vx or 0.0, target.vy or 0.0], dtype=float)
+        if not np.all(np.isfinite(v)):
+            v = np.zeros(2)
+        self._v_odom = pose.rotation() @ v
+        self._est_t = target.t
+
+    def _predicted(self, now: float, pose: Pose2D) -> tuple[np.ndarray, np.ndarray, float]:
+        age = now - (self._est_t if self._est_t is not None else now)
+        a = min(max(age, 0.0), self.cfg.prediction_horizon_s)
+        p_odom = self._p_odom + a * self._v_odom
+        p = np.array(pose.to_base(float(p_odom[0]), float(p_odom[1])))
+        v_base = pose.rotation().T @ self._v_odom
+        return p, v_base, age
+
+    # ---- control laws --------------------------------------------------------------------------
+    def _approach_limit(self, d: float) -> float:
+        """Largest approach speed along the line of sight from which the robot stops before d_min."""
+        c = self.cfg
+        a = c.lost_decel_mps2
+        tau = c.response_time_s + c.max_linear_accel_mps2 / c.max_linear_jerk_mps3
+        gap = d - c.min_distance_m
+        if gap <= 0.0:
+            return 0.0
+        return -a * tau + math.sqrt((a * tau) ** 2 + 2.0 * a * gap)
+
+    def _law_diff(self, p: np.ndarray, vp: np.ndarray, d: float, theta: float) -> tuple[np.ndarray, float, str]:
+        c = self.cfg
+        vp = _soft_band_vec(vp, c.standing_speed_mps)
+        x, y = float(p[0]), float(p[1])
+        v_now = float(self._lin.v[0])
+        beta = math.radians(c.follow_bearing_deg)
+        e_th = _wrap(theta - beta)
+        f = c.velocity_feedforward
+        w = c.k_bearing * e_th + f * (x * vp[1] - y * (vp[0] - v_now)) / (d * d)
+        gate = math.radians(c.bearing_gate_deg)
+        cg = math.cos(min(gate, math.pi))
+        g = max(0.0, (math.cos(e_th) - cg) / (1.0 - cg)) if abs(e_th) < gate else 0.0
+        v_radial_person = (x * vp[0] + y * vp[1]) / d
+        v = g * (c.k_distance * _soft_band(d - c.follow_distance_m, c.distance_deadband_m) + f * v_radial_person)
+        mode = "following"
+        cos_th = math.cos(theta)
+        if d < c.min_distance_m:
+            mode = "too_close"
+            v = min(v, 0.0) if c.back_off else 0.0
+            if c.back_off:
+                v = min(v, -c.k_distance * (c.min_distance_m - d))
+        else:
+            if cos_th > 1e-3:
+                v = min(v, self._approach_limit(d) / cos_th)
+            if not c.back_off:
+                v = max(v, 0.0)
+        v = max(v, -c.max_reverse_mps)
+        return np.array([v, 0.0]), w, mode
+
+    def _law_holo(self, p: np.ndarray, vp: np.ndarray, d: float, theta: float) -> tuple[np.ndarray, float, str]:
+        c = self.cfg
+        vp = _soft_band_vec(vp, c.standing_speed_mps)
+        x, y = float(p[0]), float(p[1])
+        beta = math.radians(c.follow_bearing_deg)
+        f = c.velocity_feedforward
+        vr_prev = self._lin.v
+        w = c.k_bearing * _wrap(theta - beta) + f * (x * (vp[1] - vr_prev[1]) - y * (vp[0] - vr_prev[0])) / (d * d)
+        u_r = p / d
+        u_t = np.array([-u_r[1], u_r[0]])
+        e = p - c.follow_distance_m * np.array([math.cos(beta), math.sin(beta)])
+        e_r = _soft_band(float(e @ u_r), c.distance_deadband_m)
+        e_t = _soft_band(float(e @ u_t), c.distance_deadband_m)
+        v = (c.k_distance * e_r) * u_r + (c.k_lateral * e_t) * u_t + f * vp
+        # split into approach (along u_r) and the rest; the approach obeys the minimum distance
+        v_app = float(v @ u_r)
+        v_rest = v - v_app * u_r
+        mode = "following"
+        if d < c.min_distance_m:
+            mode = "too_close"
+            # closer than allowed: back away (if enabled), never approach
+            v_app = -min(c.max_reverse_mps, c.k_distance * (c.min_distance_m - d)) if c.back_off else 0.0
+        else:
+            v_app = min(v_app, self._approach_limit(d))
+            if not c.back_off:
+                v_app = max(v_app, 0.0)
+        v_app = max(v_app, -c.max_reverse_mps)
+        return v_rest + v_app * u_r, w, mode
+
+    # ---- the tick ------------------------------------------------------------------------------
+    def update(self, target: TargetEstimate | None, now: float, odom: Odometry | None = None) -> Twist:
+        c = self.cfg
+        dt = 0.0 if self._last_now is None else min(max(now - self._last_now, 0.0), 0.2)
+        self._last_now = now
+        pose = odom.pose if odom is not None else Pose2D()
+        if odom is not None:
+            if self._odom_hist and now < self._odom_hist[-1][0]:
+                self._odom_hist.clear()  # clock went backwards: history is meaningless
+            self._odom_hist.append((now, Pose2D(pose.x, pose.y, pose.yaw)))
+        elif self._odom_hist:
+            self._odom_hist.clear()
+
+        found = target is not None and target.found and math.isfinite(float(target.x)) and math.isfinite(
+            float(target.y))
+        if found and target.t != self._est_t:
+            self._accept(target)
+        if found and self._est_t is not None and now - self._est_t > c.prediction_horizon_s + 0.5:
+            found = False  # the same estimate repeated far too long: treat as lost
+
+        lin_max, a_lin, j_lin = c.max_linear_mps, c.max_linear_accel_mps2, c.max_linear_jerk_mps3
+        ang_max, a_ang, j_ang = c.max_angular_rads, c.max_angular_accel_rads2, c.max_angular_jerk_rads3
+        tau = c.response_time_s
+        info = ControllerInfo()
+        if found:
+            p, vp, age = self._predicted(now, pose)
+            d = float(np.hypot(p[0], p[1]))
+            theta = math.atan2(p[1], p[0]) if d > 1e-6 else 0.0
+            info.distance, info.bearing, info.target_age_s = d, theta, age
+            self._last_bearing = theta
+            self._lost = False
+            self._search_started = None
+            if self._out_of_range and d < c.max_range_m - c.range_hysteresis_m:
+                self._out_of_range = False
+            elif d > c.max_range_m:
+                self._out_of_range = True
+            if d < 1e-3:
+                v_des, w_des, mode = np.zeros(2), 0.0, "too_close"
+            elif self._out_of_range:
+                v_des, w_des, mode = np.zeros(2), 0.0, "out_of_range"
+                a_lin, a_ang = c.lost_decel_mps2, min(a_ang, c.max_angular_accel_rads2)
+            elif self.base == "holonomic":
+                v_des, w_des, mode = self._law_holo(p, vp, d, theta)
+            else:
+                v_des, w_des, mode = self._law_diff(p, vp, d, theta)
+            if mode == "too_close":
+                j_lin = 1e9  # braking close to the person is not worth smoothing (turning still is)
+                tau = min(tau, 0.05)
+        else:
+            self._lost = True
+            v_des, w_des, mode = np.zeros(2), 0.0, "lost"
+            a_lin = c.lost_decel_mps2
+            moving = float(np.linalg.norm(self._lin.v)) > 0.01 or abs(float(self._ang.v[0])) > 0.01
+            if c.search and self._est_t is not None:
+                if self._search_started is not None:
+                    if now - self._search_started <= c.search_timeout_s:
+                        w_des, mode = math.copysign(c.search_angular_rads, self._last_bearing or 1.0), "searching"
+                    else:
+                        mode = "lost"
+                elif not moving:
+                    if self._stopped_since is None:
+                        self._stopped_since = now
+                    if now - self._stopped_since >= c.search_delay_s:
+                        self._search_started = now
+                        w_des, mode = math.copysign(c.search_angular_rads, self._last_bearing or 1.0), "searching"
+                else:
+                    self._stopped_since = None
+        if mode != "lost" and mode != "searching":
+            self._stopped_since = None
+
+        if self.base != "holonomic":
+            v_des = np.array([float(v_des[0]), 0.0])
+        v_des = _clip_norm(np.asarray(v_des, dtype=float), lin_max)
+        w_des = float(np.clip(w_des, -ang_max, ang_max))
+        v = self._lin.step(v_des, dt, tau, a_lin, j_lin, lin_max)
+        w = self._ang.step(np.array([w_des]), dt, tau, a_ang, j_ang, ang_max)
+        info.mode, info.desired = mode, Twist(float(v_des[0]), float(v_des[1]), w_des)
+        self.info = info
+        return Twist(float(v[0]), float(v[1]) if self.base == "holonomic" else 0.0, float(w[0]))

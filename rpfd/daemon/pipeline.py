@@ -1,0 +1,422 @@
+"""The daemon's wiring: one asyncio process, one task per stage, bounded queues between them.
+
+    source task ──frames (drop oldest)──> frame task ──latest estimate──> control task ──> driver
+    (camera/file/log in an I/O thread,     (perception in an executor,    (fixed rate, safety
+     or the simulated world)                tracking + identification)     monitor decides)
+    health task: diagnostics, systemd watchdog (fed only while the control loop ticks)
+
+The control loop runs at ``daemon.control_hz`` on whatever estimate is newest, so slow
+inference lowers the frame rate, never the control rate; the safety monitor stops the
+wheels when the estimate goes stale. Every failure path ends in ``driver.stop()``:
+a task raising, a driver error (``daemon.on_driver_error``: exit or recover), a source
+failing, SIGTERM/SIGINT (wheels stopped in the signal callback itself, then the tasks
+are cancelled and the log closed). All times are ``loop.time()``: monotonic on the
+robot, simulated in the sim world (:mod:`rpfd.daemon.clock`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import signal
+import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rpfd.daemon.health import Health
+from rpfd.daemon.recorder import Recorder
+from rpfd.daemon.sdnotify import SdNotifier
+from rpfd.daemon.stages import ControlStep, Estimate, FrameStep, LatestQueue, build_stages, camera_model
+from rpfd.errors import RpfdError
+from rpfd.mcaplog.writer import McapLogger
+from rpfd.sources.base import Frame, SourceError
+
+log = logging.getLogger("rpfd.daemon")
+
+EXIT_OK, EXIT_FAILURE, EXIT_DRIVER, EXIT_SOURCE = 0, 1, 3, 4
+
+
+@dataclass
+class RunResult:
+    exit_code: int
+    reason: str
+    summary: dict = field(default_factory=dict)
+    log_files: list[str] = field(default_factory=list)
+
+
+class Daemon:
+    """``await Daemon(profile).run()`` runs until the source ends, the duration elapses, a signal or a failure."""
+
+    def __init__(self, profile, *, profile_text: str = "", driver: Any = None, source: Any = None,
+                 logger: McapLogger | None = None, notifier: SdNotifier | None = None,
+                 install_signals: bool = True, virtual_clock: bool = False) -> None:
+        self.p = profile
+        self.sim = profile.source.kind == "sim"
+        self.virtual = virtual_clock
+        self.profile_text = profile_text
+        self._driver_in = driver
+        self.source = source
+        self.logger = logger
+        self.notifier = notifier or SdNotifier()
+        self.install_signals = install_signals
+        self.health = Health()
+        self.latest: Estimate | None = None
+        self.estimate_latencies: deque = deque(maxlen=100_000)  # recent frame arrival -> estimate ready, s
+        self.world = None
+        self._stop = asyncio.Event()
+        self._stopping = False
+        self.exit_code, self.reason = EXIT_OK, "finished"
+        self.signal_time: float | None = None  # time.monotonic() of SIGTERM/SIGINT
+        self.signal_stop_s: float | None = None  # signal -> driver.stop() returned
+        self._io = ThreadPoolExecutor(1, thread_name_prefix="rpfd-io")
+        self._infer = ThreadPoolExecutor(profile.daemon.inference_threads, thread_name_prefix="rpfd-infer")
+        self._track = ThreadPoolExecutor(1, thread_name_prefix="rpfd-track")
+        self.frames = LatestQueue(profile.daemon.queue_size)
+
+    # -- stopping --------------------------------------------------------------
+    def request_stop(self, reason: str, code: int = EXIT_OK) -> None:
+        if not self._stopping:
+            self._stopping = True
+            self.reason = reason
+            if code != EXIT_OK:
+                self.exit_code = code
+            log.info("stopping: %s", reason)
+        self._stop.set()
+
+    def _wheels_stop(self) -> None:
+        st = getattr(self, "stages", None)
+        if st is not None:
+            st.safety.shutdown()
+            try:
+                st.driver.stop()
+            except Exception as e:  # stop() must not raise; if it does, keep shutting down
+                log.error("driver.stop() raised: %s", e)
+
+    def _on_signal(self, signum: int) -> None:
+        self.signal_time = time.monotonic()
+        self._wheels_stop()  # first, before anything else can go wrong
+        self.signal_stop_s = time.monotonic() - self.signal_time
+        self.request_stop(f"signal {signal.Signals(signum).name}")
+
+    # -- set-up ------------------------------------------------------------------
+    async def _setup(self, loop: asyncio.AbstractEventLoop) -> None:
+        p = self.p
+        if self.sim:
+            from drivers.mock import MockDriver
+
+            if p.driver.name != "mock":
+                raise RpfdError(f"source.kind 'sim' drives the simulated robot: driver.name must be 'mock' "
+                                f"(got {p.driver.name!r})")
+            dcfg = p.driver.model_copy(deep=True)
+            dcfg.mock.realtime = False  # the world advances the robot on the pipeline clock
+            driver = self._driver_in or MockDriver(dcfg)
+            camera = camera_model(p)
+        else:
+            if self.source is None:
+                from rpfd.sources import make_source
+
+                self.source = make_source(p.source)
+            await loop.run_in_executor(self._io, self.source.open)
+            intr = self.source.intrinsics
+            use = p.source.kind == "mcap" or (p.source.kind == "realsense" and p.source.realsense.use_device_intrinsics)
+            camera = camera_model(p, intr if use else None)
+            driver = self._driver_in
+            if driver is None:
+                from drivers import open_driver
+
+                driver = open_driver(p.driver)
+        await loop.run_in_executor(self._io, driver.connect)
+        with_perception = not self.sim and not (p.source.kind == "mcap" and p.source.mcap_from == "detections")
+        self.stages = build_stages(p, camera, with_perception=with_perception, driver=driver)
+        if self.logger is None and p.logging.enabled:
+            self.logger = McapLogger(p.logging, profile_yaml=self.profile_text,
+                                     metadata={"profile": p.name, "source": p.source.kind})
+        if self.logger is not None:
+            self.logger.start()
+        offset = 0.0 if self.virtual else time.time() - loop.time()
+        self.rec = Recorder(self.logger, camera, offset)
+        self.rec.calibration(loop.time())
+        self.frame_step = FrameStep(self.stages, self.rec)
+        self.control = ControlStep(self.stages, self.rec)
+        if self.sim:
+            from rpfd.sim.world import SimWorld
+
+            self.world = SimWorld(p, driver, camera)
+
+    # -- tasks -------------------------------------------------------------------
+    async def _world_task(self, loop: asyncio.AbstractEventLoop) -> None:
+        """The simulated world is the source: physics at physics_hz, a frame at camera_fps."""
+        w, c = self.world, self.p.sim
+        dt, cam_dt, truth_dt = 1.0 / c.physics_hz, 1.0 / c.camera_fps, 1.0 / c.truth_hz
+        t0 = loop.time()
+        k, next_cam, next_truth = 0, 0.0, 0.0
+        while not self._stopping:
+            k += 1
+            await asyncio.sleep(max(0.0, t0 + k * dt - loop.time()))
+            w.step(dt)  # world time = pipeline time - t0
+            if w.t + 1e-9 >= next_cam:
+                fo, _ = w.render(t0 + w.t)
+                frame = Frame(index=w.frame_index, media_t=w.t, observations=fo, t=fo.t, odom=fo.odom)
+                if c.camera_latency_s > 0:
+                    loop.call_later(c.camera_latency_s, self.frames.put, frame)
+                else:
+                    self.frames.put(frame)
+                next_cam += cam_dt
+            if w.t + 1e-9 >= next_truth:
+                self.rec.sim_truth(loop.time(), w.truth_record(), w.scene())
+                next_truth += truth_dt
+            if w.t >= c.duration_s - 1e-9:
+                self.request_stop("sim duration reached")
+                return
+
+    async def _source_task(self, loop: asyncio.AbstractEventLoop) -> None:
+        src = self.source
+        pace = src.finite and src.realtime
+        media0 = wall0 = None
+        while not self._stopping:
+            try:
+                frame = await loop.run_in_executor(self._io, src.read)
+            except SourceError as e:
+                self.request_stop(f"source failed: {e}", EXIT_SOURCE)
+                return
+            if frame is None:
+                if self.p.daemon.on_source_end == "stop":
+                    self.request_stop("source ended")
+                    return
+                self.health.event(loop.time(), "source ended; waiting with the wheels stopped")
+                await asyncio.Event().wait()
+            if pace:
+                if media0 is None:
+                    media0, wall0 = frame.media_t, loop.time()
+                wait = wall0 + (frame.media_t - media0) - loop.time()
+                if wait > 0:
+                    await asyncio.sleep(wait)
+            frame.t = loop.time()
+            if frame.odom is None:
+                frame.odom = self.stages.driver.odometry().pose
+            self.rec.frame(frame.t, frame.index, frame.image, frame.jpeg)
+            if frame.depth is not None or frame.imu:
+                self.rec.extras(frame.t, frame.depth, frame.depth_scale, frame.imu)
+            self.health.beat("source", frame.t)
+            if src.finite and not src.realtime:
+                await self.frames.put_wait(frame)  # offline: take every frame, as fast as the pipeline goes
+            else:
+                self.frames.put(frame)
+
+    async def _frame_task(self, loop: asyncio.AbstractEventLoop) -> None:
+        step = self.frame_step
+        while True:
+            frame = await self.frames.get()
+            t_start = loop.time()
+            if frame.observations is not None:
+                fo = frame.observations
+                fo.t = frame.t
+                if fo.odom is None:
+                    fo.odom = frame.odom
+            else:
+                fo = await loop.run_in_executor(self._infer, step.perceive, frame.image, frame.t)
+                fo.odom = frame.odom
+            if self.virtual:
+                target = step.track(fo)  # deterministic, costs no simulated time
+            else:
+                target = await loop.run_in_executor(self._track, step.track, fo)
+            now = loop.time()
+            self.latest = Estimate(target, frame.t, now)
+            self.estimate_latencies.append(now - frame.t)
+            self.health.beat("frames", now, now - t_start)
+            if self.world is not None:
+                self.world.judge(target, fo.t)
+
+    async def _control_task(self, loop: asyncio.AbstractEventLoop) -> None:
+        d = self.p.daemon
+        period = 1.0 / d.control_hz
+        t0, k = loop.time(), 0
+        error_since: float | None = None
+        n_status = max(1, int(round(d.control_hz / 5)))  # driver status logged at ~5 Hz
+        while not self._stopping:
+            now = loop.time()
+            try:
+                odom = self.stages.driver.odometry()
+            except Exception as e:
+                odom = None
+                self.health.event(now, f"odometry failed: {e}")
+            res = self.control.tick(now, self.latest, odom)
+            if odom is not None:
+                self.rec.odometry(now, odom)
+            if k % n_status == 0:
+                try:
+                    self.rec.status(now, self.stages.driver.status())
+                except Exception as e:
+                    self.health.event(now, f"driver status failed: {e}")
+            self.health.beat("control", now)
+            if res.driver_error:
+                error_since = now if error_since is None else error_since
+                if now - error_since >= max(0.2, 2 * period):
+                    if d.on_driver_error == "exit":
+                        self.request_stop(f"driver error: {res.reason}", EXIT_DRIVER)
+                        return
+                    if not await self._recover_driver(loop):
+                        self.request_stop(f"driver error, recovery failed: {res.reason}", EXIT_DRIVER)
+                        return
+                    error_since = None
+            else:
+                error_since = None
+            k += 1
+            nxt = t0 + k * period
+            if nxt < loop.time():  # fell behind: skip the missed ticks instead of bursting
+                k = int(math.ceil((loop.time() - t0) / period))
+                nxt = t0 + k * period
+            await asyncio.sleep(max(0.0, nxt - loop.time()))
+
+    async def _recover_driver(self, loop: asyncio.AbstractEventLoop) -> bool:
+        d, drv = self.p.daemon, self.stages.driver
+        for attempt in range(1, d.driver_retries + 1):
+            drv.stop()
+            self.health.event(loop.time(), f"driver recovery attempt {attempt}")
+            await asyncio.sleep(d.driver_retry_s)
+            if self._stopping:
+                return False
+            try:
+                await loop.run_in_executor(self._io, drv.connect)
+                if drv.status().ok:
+                    self.health.event(loop.time(), "driver recovered")
+                    return True
+            except Exception as e:
+                self.health.event(loop.time(), f"driver reconnect failed: {e}")
+        return False
+
+    async def _health_task(self, loop: asyncio.AbstractEventLoop) -> None:
+        d = self.p.daemon
+        wd = self.notifier.watchdog_s if d.watchdog else None
+        diag_dt = 1.0 / d.diagnostics_hz
+        tick = min(diag_dt, wd / 2.0) if wd else diag_dt
+        next_diag = loop.time()
+        alive_within = max(0.5, 3.0 / d.control_hz)
+        while True:
+            now = loop.time()
+            if wd and self.health.alive("control", now, alive_within):
+                self.notifier.watchdog()
+            if now >= next_diag:
+                diag = self.diagnostics(now)
+                self.rec.diagnostics(now, diag)
+                self.notifier.status(self._status_line(diag))
+                next_diag += diag_dt
+            await asyncio.sleep(tick)
+
+    async def _duration_task(self, duration: float) -> None:
+        await asyncio.sleep(duration)
+        self.request_stop("duration reached")
+
+    # -- reporting -----------------------------------------------------------------
+    def diagnostics(self, now: float) -> dict:
+        tgt = self.latest.target if self.latest else None
+        out: dict[str, Any] = {
+            "t": now, "stages": self.health.report(now), "frames_dropped": self.frames.dropped,
+            "target": None if tgt is None or not tgt.found else {"track_id": tgt.track_id, "x": tgt.x, "y": tgt.y,
+                                                                  "state": tgt.state},
+            "safety": self.stages.safety.counters, "events": [e for _, e in list(self.health.events)[-5:]],
+        }
+        if self.logger is not None:
+            st = self.logger.stats
+            out["logging"] = {"level": st.level, "messages": st.messages, "dropped_queue": st.dropped_queue,
+                              "dropped_disk": st.dropped_disk, "files": len(st.files), "error": st.last_error}
+        if self.source is not None:
+            out["source"] = dict(self.source.status)
+        return out
+
+    def _status_line(self, diag: dict) -> str:
+        ctrl = diag["stages"].get("control", {})
+        fr = diag["stages"].get("frames", {})
+        tgt = diag["target"]
+        who = f"target {tgt['track_id']} at {math.hypot(tgt['x'], tgt['y']):.1f} m" if tgt else "no target"
+        return f"{who}; frames {fr.get('rate_hz', 0):.0f} Hz; control {ctrl.get('rate_hz', 0):.0f} Hz"
+
+    def summary(self, elapsed_clock: float, elapsed_wall: float) -> dict:
+        lat = np.asarray(self.control.latencies, float) if hasattr(self, "control") else np.zeros(0)
+        s: dict[str, Any] = {
+            "reason": self.reason, "exit_code": self.exit_code,
+            "clock_s": round(elapsed_clock, 3), "wall_s": round(elapsed_wall, 3),
+            "frames": getattr(getattr(self, "frame_step", None), "frames", 0), "frames_dropped": self.frames.dropped,
+            "control_ticks": getattr(getattr(self, "control", None), "ticks", 0),
+            "stop_ticks": getattr(getattr(self, "control", None), "stops", 0),
+        }
+        if lat.size:
+            s["latency_p50_ms"] = float(np.percentile(lat, 50) * 1e3)
+            s["latency_p99_ms"] = float(np.percentile(lat, 99) * 1e3)
+        if self.world is not None:
+            s["sim"] = self.world.metrics.summary()
+        if self.logger is not None:
+            s["log_files"] = list(self.logger.stats.files)
+            s["log_level"] = self.logger.stats.level
+            s["log_dropped"] = self.logger.stats.dropped_queue + self.logger.stats.dropped_disk
+        if self.signal_stop_s is not None:
+            s["signal_to_stop_ms"] = self.signal_stop_s * 1e3
+        return s
+
+    # -- main --------------------------------------------------------------------------
+    async def run(self) -> RunResult:
+        loop = asyncio.get_running_loop()
+        wall0, clock0 = time.monotonic(), loop.time()
+        signals = (signal.SIGTERM, signal.SIGINT) if self.install_signals else ()
+        for sig in signals:
+            loop.add_signal_handler(sig, self._on_signal, sig)
+        tasks: list[asyncio.Task] = []
+        try:
+            try:
+                await self._setup(loop)
+            except BaseException:
+                self._wheels_stop()
+                raise
+            if self.sim:
+                tasks.append(asyncio.create_task(self._world_task(loop), name="world"))
+            else:
+                tasks.append(asyncio.create_task(self._source_task(loop), name="source"))
+                if self.p.daemon.duration_s:
+                    tasks.append(asyncio.create_task(self._duration_task(self.p.daemon.duration_s), name="duration"))
+            tasks += [asyncio.create_task(self._frame_task(loop), name="frames"),
+                      asyncio.create_task(self._control_task(loop), name="control"),
+                      asyncio.create_task(self._health_task(loop), name="health")]
+            self.notifier.ready(f"running profile {self.p.name}")
+            stop_wait = asyncio.create_task(self._stop.wait(), name="stop")
+            done, _ = await asyncio.wait([stop_wait, *tasks], return_when=asyncio.FIRST_COMPLETED)
+            for t in done:
+                if t is not stop_wait and not t.cancelled() and t.exception() is not None:
+                    e = t.exception()
+                    log.error("task %s failed: %r", t.get_name(), e)
+                    self.request_stop(f"{t.get_name()} failed: {e}", EXIT_FAILURE)
+            stop_wait.cancel()
+        finally:
+            self._wheels_stop()
+            self.notifier.stopping(f"stopping: {self.reason}")
+            for t in tasks:
+                t.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+            await self._close(loop)
+            for sig in signals:
+                loop.remove_signal_handler(sig)
+        summ = self.summary(loop.time() - clock0, time.monotonic() - wall0)
+        return RunResult(self.exit_code, self.reason, summ, list(self.logger.stats.files) if self.logger else [])
+
+    async def _close(self, loop: asyncio.AbstractEventLoop) -> None:
+        from rpfd.control.safety import stop_and_close
+
+        budget = self.p.daemon.stop_timeout_s
+        if self.source is not None:
+            try:  # a camera stuck in read() must not hold the shutdown
+                await asyncio.wait_for(loop.run_in_executor(None, self.source.close), budget)
+            except (asyncio.TimeoutError, Exception) as e:
+                log.error("source close: %r", e)
+        st = getattr(self, "stages", None)
+        if st is not None:
+            stop_and_close(st.driver)
+            if st.perception is not None:
+                st.perception.close()
+        if self.logger is not None:
+            await loop.run_in_executor(None, self.logger.close, budget + 3.0)
+        for ex in (self._io, self._infer, self._track):
+            ex.shutdown(wait=False, cancel_futures=True)

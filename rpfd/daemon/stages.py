@@ -1,0 +1,174 @@
+"""The stages as the daemon sees them, each built from its profile section, and the small
+synchronous steps the pipeline's tasks (and ``rpfd replay``) run.
+
+* :func:`build_stages` - perception (only if frames are images), tracker, identifier,
+  controller, safety monitor and driver, each chosen by the profile (``tracker.method``,
+  ``perception.backend``, ``driver.name``...), so any of them can be swapped there.
+* :class:`FrameStep` - one frame: perception (optional) -> tracking -> identification.
+* :class:`ControlStep` - one control tick: controller on the latest estimate -> safety
+  -> driver.
+* :class:`LatestQueue` - a bounded queue that drops the oldest item when full.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+from rpfd.geometry import CameraModel
+from rpfd.types import FrameObservations, Odometry, TargetEstimate, Twist
+
+
+class LatestQueue:
+    """asyncio queue of bounded size that keeps the newest items: latency beats throughput."""
+
+    def __init__(self, maxsize: int = 1) -> None:
+        self._q: asyncio.Queue = asyncio.Queue(maxsize)
+        self.dropped = 0
+        self.put_count = 0
+
+    def put(self, item: Any) -> None:
+        while self._q.full():
+            self._q.get_nowait()
+            self.dropped += 1
+        self._q.put_nowait(item)
+        self.put_count += 1
+
+    async def put_wait(self, item: Any) -> None:
+        """Wait for room instead of dropping (offline sources, where every frame counts)."""
+        await self._q.put(item)
+        self.put_count += 1
+
+    async def get(self) -> Any:
+        return await self._q.get()
+
+    def qsize(self) -> int:
+        return self._q.qsize()
+
+
+@dataclass
+class Stages:
+    camera: CameraModel
+    tracker: Any
+    identifier: Any
+    controller: Any
+    safety: Any
+    driver: Any
+    perception: Any | None = None
+
+
+def camera_model(profile, intrinsics: dict | None = None) -> CameraModel:
+    """The profile's camera, with the source's intrinsics (device/log) when it knows them."""
+    d = profile.camera.model_dump()
+    if intrinsics:
+        d.update({k: v for k, v in intrinsics.items() if k in ("width", "height", "fx", "fy", "cx", "cy")})
+    return CameraModel.from_dict(d)
+
+
+def build_stages(profile, camera: CameraModel, *, with_perception: bool, driver: Any = None) -> Stages:
+    """Every stage from its profile section; ``driver`` may be given (tests, the sim world)."""
+    from drivers import open_driver
+    from rpfd.control.controller import FollowController
+    from rpfd.control.safety import SafetyMonitor
+    from rpfd.ident import make_identifier
+    from rpfd.tracking import make_tracker
+
+    perception = None
+    if with_perception:
+        from rpfd.perception.pipeline import Perception
+
+        perception = Perception(profile.perception)
+    drv = driver if driver is not None else open_driver(profile.driver)
+    base = getattr(drv, "base", profile.driver.base)
+    return Stages(
+        camera=camera,
+        tracker=make_tracker(None, camera, profile.tracker),
+        identifier=make_identifier(profile.identification, camera),
+        controller=FollowController(profile.controller, base),
+        safety=SafetyMonitor(profile.safety, base),
+        driver=drv,
+        perception=perception,
+    )
+
+
+@dataclass
+class Estimate:
+    """The latest result of the frame step, as the control loop reads it."""
+
+    target: TargetEstimate
+    frame_t: float  # capture time of the frame (pipeline clock)
+    done_t: float  # when tracking finished
+    used: bool = False  # already used by a control tick (for the frame-to-command latency)
+
+
+class FrameStep:
+    """One frame through perception (if needed), tracking and identification, logged."""
+
+    def __init__(self, stages: Stages, recorder) -> None:
+        self.s = stages
+        self.rec = recorder
+        self.frames = 0
+        self.last_tracks: list = []
+
+    def perceive(self, image, t: float) -> FrameObservations:
+        assert self.s.perception is not None, "perception stage not built (source gives detections)"
+        return self.s.perception.process(image, t)
+
+    def track(self, fo: FrameObservations) -> TargetEstimate:
+        tracks = self.s.tracker.update(fo)
+        target = self.s.identifier.update(fo, tracks)
+        self.frames += 1
+        self.last_tracks = tracks
+        self.rec.observations(fo, target.box if target.found else None)
+        self.rec.estimate(fo.t, target, tracks)
+        return target
+
+
+@dataclass
+class ControlResult:
+    twist: Twist
+    reason: str
+    latency_s: float | None
+    stop: bool
+    driver_error: bool
+
+
+@dataclass
+class ControlStep:
+    """One control tick on the latest estimate; the safety monitor decides what is sent."""
+
+    stages: Stages
+    recorder: Any
+    latencies: deque = field(default_factory=lambda: deque(maxlen=100_000))  # recent frame->command, s
+    ticks: int = 0
+    stops: int = 0
+    _last_estimate_t: float | None = None
+
+    def tick(self, now: float, est: Estimate | None, odom: Odometry | None) -> ControlResult:
+        s = self.stages
+        target = None
+        latency = None
+        if est is not None:
+            target = est.target
+            if est.done_t != self._last_estimate_t:
+                s.safety.perception_update(est.done_t)
+                self._last_estimate_t = est.done_t
+            if not est.used:
+                est.used = True
+                latency = now - est.frame_t
+                self.latencies.append(latency)
+        cmd = s.controller.update(target, now, odom)
+        d = s.safety.tick(s.driver, now, cmd, now)
+        self.ticks += 1
+        self.stops += int(d.stop)
+        reason = "; ".join(d.reasons) if d.stop else ("clamped" if d.clamped else "ok")
+        driver_error = any(r.startswith("driver error") for r in d.reasons)
+        self.recorder.command(now, d.twist, reason, latency)
+        return ControlResult(d.twist, reason, latency, d.stop, driver_error)
+
+
+def finite_or_none(v: float | None) -> float | None:
+    return v if v is not None and math.isfinite(v) else None

@@ -1,0 +1,462 @@
+"""Target identification: the state machine that decides, every frame, which track is the person to follow.
+
+States (``TargetEstimate.state``)::
+
+    initial --choice--> training --initial_samples learnt--> tracking
+    tracking --track died / confidence < lost_below--> lost
+    lost --a candidate passes one frame--> re-identifying --N consecutive frames--> tracking
+    re-identifying --no candidate passes--> lost
+
+Choice: the detection named by ``FrameObservations.target``, an explicit
+``select(track_id)``, a gesture (wrist above the head), or by itself the nearest
+confirmed person ahead in a cone (:mod:`rpfd.ident.selection`).
+
+Fusion of appearance and motion. For the followed track, with a(x) the
+appearance confidence of its feature (:mod:`rpfd.ident.appearance_model`) and
+m the motion consistency of its position p with our constant-velocity
+prediction p^ of the target,
+
+    m = exp(-|p - p^|^2 / (2 g^2)),      c_frame = a ((1 - w_m) + w_m m),
+    c_t = alpha c_{t-1} + (1 - alpha) c_frame                  (confidence reported)
+
+with g the motion gate radius (``gate_m``, growing with ``gate_growth_mps``
+times the time since the target was last seen) and w_m = ``motion_weight``.
+A track without an appearance vector this frame uses a = ``no_feature_confidence``;
+while the followed track's box overlaps another person's, its vector is a mix
+of both people and c_t is held (neither raised nor lowered by it).
+
+Hysteresis. A person who crosses in front of the target may be associated with
+the target's track by the tracker (the track "steals" the target); the
+appearance confidence then drops and, below ``lost_below``, the target is
+dropped. A re-identification candidate must score a(x) >= ``accept_above`` on
+``accept_frames`` consecutive frames, or ``accept_frames_gated`` frames when it
+is also inside the motion gate of the lost target's predicted position, or
+``accept_frames_strong`` frames when it scores above ``strong_above``. While
+tracking, another person whose appearance beats the followed track's by
+``switch_margin`` on as many consecutive frames takes the target: this undoes
+a wrong re-identification once the right person is seen again. When, on one
+frame, the followed track looks like someone else (a < ``lost_below``) while a
+track inside the motion gate looks like the target by 2 ``switch_margin`` more,
+the tracker has swapped identities: the switch is immediate.
+
+Learning happens only in ``training``/``tracking`` at confidence >=
+``learn_min_confidence``, from frames where the target was observed, has an
+appearance vector and its box overlaps no other person's box: the target's
+vector is a positive sample, every other confirmed track's vector a negative.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from rpfd.errors import InputFormatError
+from rpfd.geometry import CameraModel
+from rpfd.ident.appearance_model import AppearanceModel
+from rpfd.ident.config import IdentificationConfig
+from rpfd.ident.selection import AutoSelector, GestureDetector, box_iou, overlap_fraction
+from rpfd.tracking.frames import track_in_base
+from rpfd.types import FrameObservations, Pose2D, TargetEstimate, Track
+
+
+class IdentState(str, Enum):
+    INITIAL = "initial"
+    TRAINING = "training"
+    TRACKING = "tracking"
+    LOST = "lost"
+    REID = "re-identifying"
+
+
+@dataclass
+class IdentEvent:
+    """A state change or a decision, for logs and tests."""
+
+    t: float
+    kind: str  # "select", "trained", "lost", "reid", "switch", "reset"
+    track_id: int | None
+    detail: str = ""
+
+
+@dataclass
+class _Anchor:
+    """Last confident sighting of the target in odom, for prediction while it is lost."""
+
+    t: float
+    x: float
+    y: float
+    vx: float
+    vy: float
+
+    def predict(self, t: float, max_dt: float) -> tuple[float, float]:
+        dt = min(max(t - self.t, 0.0), max_dt)
+        return self.x + self.vx * dt, self.y + self.vy * dt
+
+
+def _estimate_from_track(t: float, track: Track, pose: Pose2D) -> TargetEstimate:
+    """The track as a TargetEstimate in base_link (``rpfd.tracking.frames.track_in_base``)."""
+    x, y, vx, vy, cov = track_in_base(track, pose)
+    return TargetEstimate(t=t, track_id=track.track_id, x=x, y=y, vx=vx, vy=vy, cov=cov,
+                          box=None if track.box is None else np.asarray(track.box, dtype=float))
+
+
+class Identifier:
+    """Chooses, learns and re-identifies the target (see module docstring). One instance per camera stream."""
+
+    #: an explicit choice by detection index expires if no track picks up that box within this time, s
+    PENDING_BOX_S = 1.0
+    #: IoU a track's box must reach with the box named by ``frame.target`` to inherit the choice
+    PENDING_IOU = 0.3
+
+    def __init__(self, cfg: IdentificationConfig, camera: CameraModel):
+        self.cfg = cfg
+        self.camera = camera
+        self.model = AppearanceModel(cfg.appearance)
+        self.auto = AutoSelector(cfg.selection)
+        self.gestures = GestureDetector(cfg.gesture)
+        self.events: deque[IdentEvent] = deque(maxlen=1000)
+        self._pending_id: int | None = None
+        self.reset(_log=False)
+
+    # -- public API -------------------------------------------------------------
+    @property
+    def state(self) -> IdentState:
+        return self._state
+
+    @property
+    def target_id(self) -> int | None:
+        return self._target
+
+    @property
+    def confidence(self) -> float:
+        return self._conf
+
+    def _trained(self) -> bool:
+        return self.model.ready and self.model.n_pos >= self.cfg.appearance.initial_samples
+
+    def select(self, track_id: int) -> None:
+        """Follow the track ``track_id`` from the next update on (waits until the track exists)."""
+        self._pending_id = int(track_id)
+
+    def reset(self, _log: bool = True) -> None:
+        """Forget the target and its appearance model; back to ``initial``."""
+        t_reset = getattr(self, "_t_last", None) or 0.0
+        self._state = IdentState.INITIAL
+        self._target: int | None = None
+        self._conf = 0.0
+        self._anchor: _Anchor | None = None
+        self._streak: dict[int, int] = {}
+        self._strong: dict[int, int] = {}  # consecutive frames above strong_above, per candidate
+        self._switch_streak: dict[int, int] = {}
+        self._suspect: int | None = None
+        self._pending_id = None
+        self._pending_box: tuple[float, np.ndarray] | None = None
+        self._t_last: float | None = None
+        self._first_frame = True
+        self.scores: dict[int, float] = {}  # appearance confidence of each observed track, last frame
+        self.model.reset()
+        self.auto.reset()
+        self.gestures.reset()
+        if _log:
+            self._event(t_reset, "reset", None)
+
+    def update(self, frame: FrameObservations, tracks: list[Track]) -> TargetEstimate:
+        """One frame: choose/keep/re-identify the target; its estimate in base_link at ``frame.t``."""
+        t = float(frame.t)
+        pose = frame.odom if frame.odom is not None else Pose2D()
+        by_id = {tr.track_id: tr for tr in tracks}
+        feats = {tr.track_id: (self.model.prepare(tr.feature) if tr.detection_index is not None else None)
+                 for tr in tracks}
+        first = self._first_frame
+        self._first_frame = False
+        # One batched classifier call a frame: the appearance confidence of every observed track.
+        self.scores = {}
+        if self._trained():
+            ids = [tid for tid, f in feats.items() if f is not None]
+            if ids:
+                confs = self.model.confidence([feats[tid] for tid in ids])
+                self.scores = {tid: float(c) for tid, c in zip(ids, confs)}
+
+        self._explicit_choices(frame, tracks, by_id, pose, t, first)
+
+        if self._state in (IdentState.TRAINING, IdentState.TRACKING):
+            tr = by_id.get(self._target)
+            if tr is None:
+                self._lose(t, "track ended")
+            else:
+                est = self._follow(t, tr, tracks, by_id, feats, pose)
+                if est is not None:
+                    self._t_last = t
+                    return est
+        if self._state in (IdentState.LOST, IdentState.REID):
+            est = self._reidentify(t, tracks, by_id, feats, pose)
+            self._t_last = t
+            if est is not None:
+                return est
+            return TargetEstimate(t=t, track_id=None, state=self._state.value, confidence=self._conf)
+        self._t_last = t
+        return TargetEstimate(t=t, track_id=None, state=self._state.value, confidence=0.0)
+
+    # -- choosing -----------------------------------------------------------------
+    def _choose(self, t: float, track: Track, pose: Pose2D, reason: str) -> None:
+        """A new target by an explicit or automatic choice: its appearance model starts afresh."""
+        self.model.reset()
+        self._target = track.track_id
+        self._state = IdentState.TRAINING
+        self._conf = 1.0
+        self._streak.clear()
+        self._switch_streak.clear()
+        self._suspect = None
+        self._pending_box = None
+        self._anchor = _Anchor(t, track.x, track.y, track.vx, track.vy)
+        self._event(t, "select", track.track_id, reason)
+
+    def _explicit_choices(self, frame: FrameObservations, tracks: list[Track], by_id: dict[int, Track],
+                          pose: Pose2D, t: float, first: bool) -> None:
+        # Gesture: watched in every state so that a person can take over by raising a hand.
+        for tid in self.gestures.update(t, tracks):
+            if tid == self._target and self._state not in (IdentState.LOST, IdentState.REID):
+                continue
+            if self._state == IdentState.INITIAL or self.cfg.gesture.can_switch:
+                self._pending_id = None
+                self._choose(t, by_id[tid], pose, "gesture")
+                return
+        if self._pending_id is not None and self._pending_id in by_id:
+            tid, self._pending_id = self._pending_id, None
+            self._choose(t, by_id[tid], pose, "select")
+            return
+        if self._state != IdentState.INITIAL or self._pending_id is not None:
+            return  # an explicit id not yet seen overrides the frame's target and the automatic choice
+        if frame.target is not None and (first or self._pending_box is None):
+            idx = frame.target
+            if not isinstance(idx, (int, np.integer)) or not 0 <= idx < len(frame.detections):
+                raise InputFormatError(
+                    f"target index {idx!r} does not name one of the {len(frame.detections)} detections "
+                    f"of the frame at t={t}", field="target")
+            for tr in tracks:
+                if tr.detection_index == idx:
+                    self._choose(t, tr, pose, f"frame target index {idx}")
+                    return
+            # The tracker has not made a track of it yet: remember the box, match it on the next frames.
+            self._pending_box = (t, np.asarray(frame.detections[idx].box, dtype=float))
+            return
+        if self._pending_box is not None:
+            t0, box = self._pending_box
+            if t - t0 > self.PENDING_BOX_S:
+                self._pending_box = None
+                self._event(t, "select", None, "frame target never got a track; choice dropped")
+            else:
+                best = max((tr for tr in tracks if tr.box is not None and tr.detection_index is not None),
+                           key=lambda tr: box_iou(tr.box, box), default=None)
+                if best is not None and box_iou(best.box, box) >= self.PENDING_IOU:
+                    self._choose(t, best, pose, "frame target (matched by box)")
+                return
+            return
+        if self.cfg.selection.auto and self._pending_id is None:
+            positions = {tr.track_id: pose.to_base(tr.x, tr.y) for tr in tracks}
+            tid = self.auto.update(tracks, positions)
+            if tid is not None:
+                self._choose(t, by_id[tid], pose, "nearest person ahead")
+
+    # -- following -------------------------------------------------------------
+    def _gate(self, t: float) -> float:
+        since = 0.0 if self._anchor is None else max(t - self._anchor.t, 0.0)
+        since = min(since, self.cfg.reid.max_predict_s)
+        return self.cfg.reid.gate_m + self.cfg.reid.gate_growth_mps * since
+
+    def _motion(self, t: float, tr: Track) -> tuple[float, bool]:
+        """Motion consistency m of a track with the target's predicted position, and whether it is in the gate."""
+        if self._anchor is None:
+            return 1.0, True
+        px, py = self._anchor.predict(t, self.cfg.reid.max_predict_s)
+        g = self._gate(t)
+        d2 = (tr.x - px) ** 2 + (tr.y - py) ** 2
+        return math.exp(-0.5 * d2 / (g * g)), d2 <= g * g
+
+    def _fuse(self, app: float | None, motion: float) -> float:
+        """c_frame = a ((1 - w_m) + w_m m): motion can only lower the appearance evidence."""
+        a = self.cfg.reid.no_feature_confidence if app is None else app
+        w = self.cfg.reid.motion_weight
+        return a * ((1.0 - w) + w * motion)
+
+    def _overlaps(self, tr: Track, tracks: list[Track], pose: Pose2D) -> tuple[bool, bool]:
+        """(overlaps anyone, is hidden by a nearer person): box overlap above ``max_overlap``.
+
+        Only the farther of two overlapping people has a crop mixed with the other's;
+        the nearer one's vector is still its own.
+        """
+        if tr.box is None or tr.detection_index is None:
+            return False, False
+        lim = self.cfg.appearance.max_overlap
+        any_o = behind = False
+        r_tr = None
+        for o in tracks:
+            if o.track_id == tr.track_id or o.detection_index is None or o.box is None:
+                continue
+            if overlap_fraction(tr.box, o.box) > lim:
+                any_o = True
+                if r_tr is None:
+                    r_tr = math.hypot(*pose.to_base(tr.x, tr.y))
+                if math.hypot(*pose.to_base(o.x, o.y)) < r_tr:
+                    behind = True
+                    break
+        return any_o, behind
+
+    def _follow(self, t: float, tr: Track, tracks: list[Track], by_id: dict[int, Track],
+                feats: dict[int, np.ndarray | None], pose: Pose2D) -> TargetEstimate | None:
+        rc = self.cfg.reid
+        motion, _ = self._motion(t, tr)
+        f = feats.get(tr.track_id)
+        tracking = self._state == IdentState.TRACKING
+        app = self.scores.get(tr.track_id) if tracking else None
+        overlapped, hidden = self._overlaps(tr, tracks, pose)
+        if tracking:
+            c_frame = self._fuse(app, motion)
+        else:
+            c_frame = motion  # training: the tracker is trusted while the first samples are learnt
+        if not hidden:  # a crop mixed with a nearer person's says nothing reliable about who this is
+            self._conf = rc.smoothing * self._conf + (1.0 - rc.smoothing) * c_frame
+
+        if tracking and self._conf < rc.lost_below:
+            self._suspect = tr.track_id
+            self._lose(t, f"confidence {self._conf:.2f} < {rc.lost_below}")
+            return None
+
+        others = [o for o in tracks if o.track_id != tr.track_id and o.confirmed]
+        if tracking:
+            switched = self._check_switch(t, tr, app, others, feats, pose)
+            if switched is not None:
+                return switched
+
+        observed = tr.detection_index is not None
+        if observed and not hidden and not (app is not None and app < rc.lost_below):
+            # The anchor of the motion gate follows the track only on clean sightings: behind a nearer
+            # person the tracker may swap identities, and a look that says "someone else" is such a
+            # swap; then the gate stays on the target's own predicted path.
+            self._anchor = _Anchor(t, tr.x, tr.y, tr.vx, tr.vy)
+        if observed and f is not None and not overlapped \
+                and self._conf >= self.cfg.appearance.learn_min_confidence:
+            self._learn(tr, tracks, feats)
+        if not tracking and self.model.n_pos >= self.cfg.appearance.initial_samples:
+            self._state = IdentState.TRACKING
+            self._event(t, "trained", tr.track_id, f"{self.model.n_pos} target / {self.model.n_neg} other samples")
+
+        est = _estimate_from_track(t, tr, pose)
+        est.state, est.confidence = self._state.value, float(self._conf)
+        return est
+
+    def _learn(self, tr: Track, tracks: list[Track], feats: dict[int, np.ndarray | None]) -> None:
+        """Target = positive, other confirmed people = negatives (the caller checked the overlap)."""
+        negatives = [feats[o.track_id] for o in tracks
+                     if o.track_id != tr.track_id and o.confirmed and feats.get(o.track_id) is not None]
+        self.model.learn([feats[tr.track_id]], negatives)
+
+    def _check_switch(self, t: float, tr: Track, app: float | None, others: list[Track],
+                      feats: dict[int, np.ndarray | None], pose: Pose2D) -> TargetEstimate | None:
+        """Another person who looks clearly more like the target than the followed track takes over."""
+        rc = self.cfg.reid
+        a_t = rc.no_feature_confidence if app is None else app
+        cand = [(o, self.scores[o.track_id]) for o in others if o.track_id in self.scores]
+        alive = {o.track_id for o, _ in cand}
+        for tid in list(self._switch_streak):
+            if tid not in alive:
+                del self._switch_streak[tid]
+        best, best_a = None, -1.0
+        for o, a in cand:
+            if a >= rc.accept_above and a >= a_t + rc.switch_margin:
+                self._switch_streak[o.track_id] = self._switch_streak.get(o.track_id, 0) + 1
+            else:
+                self._switch_streak[o.track_id] = 0
+                continue
+            # Inside the motion gate of the target, appearance and motion agree: an identity swap
+            # between overlapping tracks, or the tracker restarted the target's track nearby.
+            _, in_gate = self._motion(t, o)
+            need = rc.accept_frames_gated if in_gate else rc.accept_frames
+            # Swap evidence: in the same frame the followed track looks like someone else and a track
+            # inside the gate looks like the target - two observations agree, switch at once.
+            swap = in_gate and app is not None and app < rc.lost_below and a - app >= 2.0 * rc.switch_margin
+            if (swap or self._switch_streak[o.track_id] >= need) and a > best_a:
+                best, best_a = o, a
+        if best is None:
+            return None
+        old = tr.track_id
+        self._adopt(t, best, best_a, "switch", f"from track {old}: appearance {best_a:.2f} vs {a_t:.2f}")
+        est = _estimate_from_track(t, best, pose)
+        est.state, est.confidence = self._state.value, float(self._conf)
+        return est
+
+    # -- lost / re-identification ---------------------------------------------
+    def _lose(self, t: float, why: str) -> None:
+        self._event(t, "lost", self._target, why)
+        self._state = IdentState.LOST
+        self._target = None
+        self._streak.clear()
+        self._strong.clear()
+        self._switch_streak.clear()
+
+    def _adopt(self, t: float, tr: Track, conf: float, kind: str, detail: str) -> None:
+        """The same person found on another track: keep the appearance model."""
+        self._target = tr.track_id
+        self._state = IdentState.TRACKING if self.model.n_pos >= self.cfg.appearance.initial_samples \
+            else IdentState.TRAINING
+        self._conf = float(max(conf, self.cfg.reid.accept_above))
+        self._streak.clear()
+        self._switch_streak.clear()
+        self._suspect = None
+        self._anchor = _Anchor(t, tr.x, tr.y, tr.vx, tr.vy)
+        self._event(t, kind, tr.track_id, detail)
+
+    def _reidentify(self, t: float, tracks: list[Track], by_id: dict[int, Track],
+                    feats: dict[int, np.ndarray | None], pose: Pose2D) -> TargetEstimate | None:
+        rc = self.cfg.reid
+        have_model = self._trained()
+        cands = [tr for tr in tracks if (tr.confirmed or rc.tentative_candidates) and tr.detection_index is not None
+                 and (tr.track_id in self.scores or not have_model)]
+        alive = {tr.track_id for tr in cands}
+        for d in (self._streak, self._strong):
+            for tid in list(d):
+                if tid not in alive:
+                    del d[tid]
+        apps = [self.scores.get(tr.track_id) for tr in cands]
+        best, best_score, best_app = None, -1.0, 0.0
+        top = 0.0
+        for tr, a in zip(cands, apps):
+            motion, in_gate = self._motion(t, tr)
+            if a is None:  # lost before any appearance was learnt: motion alone, the slow way
+                passes, need = in_gate, rc.accept_frames
+                a_val = motion
+            else:
+                a_val = float(a)
+                passes = a_val >= rc.accept_above
+                gated = in_gate and tr.track_id != self._suspect
+                need = rc.accept_frames_gated if gated else rc.accept_frames
+            self._streak[tr.track_id] = self._streak.get(tr.track_id, 0) + 1 if passes else 0
+            if a is not None:
+                strong = self._strong.get(tr.track_id, 0) + 1 if a_val >= rc.strong_above else 0
+                self._strong[tr.track_id] = strong
+                if strong >= rc.accept_frames_strong:
+                    need = min(need, strong)
+            score = self._fuse(a_val, motion)
+            if passes:
+                top = max(top, score)
+            if passes and self._streak[tr.track_id] >= need and score > best_score:
+                best, best_score, best_app = tr, score, a_val
+        if best is not None:
+            self._adopt(t, best, best_score, "reid", f"appearance {best_app:.2f}")
+            est = _estimate_from_track(t, best, pose)
+            est.state, est.confidence = self._state.value, float(self._conf)
+            return est
+        self._state = IdentState.REID if any(v > 0 for v in self._streak.values()) else IdentState.LOST
+        self._conf = float(top)
+        return None
+
+    def _event(self, t: float, kind: str, track_id: int | None, detail: str = "") -> None:
+        self.events.append(IdentEvent(t, kind, track_id, detail))
+
+
+def make_identifier(cfg: IdentificationConfig | None, camera: CameraModel) -> Identifier:
+    """The identification stage for one camera; ``cfg`` None gives the defaults."""
+    return Identifier(cfg if cfg is not None else IdentificationConfig(), camera)

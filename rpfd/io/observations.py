@@ -1,0 +1,631 @@
+"""Readers and writers of the project's JSON Lines files (REFERENCE.md sec. 3).
+
+* observations ``rpfd.observations/1``: a header line with the camera, then one
+  line per frame with the detections (boxes, scores, COCO-17 keypoints, optional
+  appearance vectors), optional odometry and the optional target index;
+* ground truth: one line per frame, the target's ground position in base_link and
+  its box, or null;
+* estimates: one line per input frame, the target estimate in base_link (or
+  null), the tracks, and the identification state/confidence.
+
+Reading validates every field; a bad one raises :class:`InputFormatError` naming
+the file, the 1-based line number and the field path (``detections[2].keypoints``).
+With ``lenient=True`` a bad *frame* line is skipped and counted instead (a bad
+header is always an error: nothing can be read without the camera).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any, Iterator
+
+import numpy as np
+from pydantic import ValidationError
+
+from rpfd.errors import InputFormatError
+from rpfd.geometry import CameraModel
+from rpfd.types import Detection, FrameObservations, Pose2D, TargetEstimate
+
+FORMAT = "rpfd.observations/1"
+CAMERA_FIELDS = ("width", "height", "fx", "fy", "cx", "cy", "position", "roll_deg", "pitch_deg", "yaw_deg")
+
+
+class _FieldError(Exception):
+    """Internal: a bad field inside one line (turned into InputFormatError with the line number)."""
+
+    def __init__(self, field: str | None, message: str):
+        super().__init__(message)
+        self.field, self.message = field, message
+
+
+# -- small validators -----------------------------------------------------------
+
+def _num(v: Any, fld: str, *, lo: float | None = None, hi: float | None = None) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise _FieldError(fld, f"expected a number, got {json.dumps(v)[:60]}")
+    f = float(v)
+    if not math.isfinite(f):
+        raise _FieldError(fld, f"not a finite number ({v})")
+    if lo is not None and f < lo:
+        raise _FieldError(fld, f"{f} is below {lo}")
+    if hi is not None and f > hi:
+        raise _FieldError(fld, f"{f} is above {hi}")
+    return f
+
+
+def _obj(v: Any, fld: str) -> dict:
+    if not isinstance(v, dict):
+        raise _FieldError(fld, f"expected an object, got {type(v).__name__}")
+    return v
+
+
+def _req(d: dict, key: str, prefix: str = "") -> Any:
+    if key not in d:
+        raise _FieldError(f"{prefix}{key}", "missing")
+    return d[key]
+
+
+def _box(v: Any, fld: str) -> np.ndarray:
+    if not isinstance(v, list) or len(v) != 4:
+        raise _FieldError(fld, f"expected [x1, y1, x2, y2], got {json.dumps(v)[:60]}")
+    b = np.array([_num(x, f"{fld}[{i}]") for i, x in enumerate(v)])
+    if b[2] < b[0] or b[3] < b[1]:
+        raise _FieldError(fld, f"negative size: x2 < x1 or y2 < y1 ({b.tolist()})")
+    return b
+
+
+def _keypoints(v: Any, fld: str) -> np.ndarray:
+    if not isinstance(v, list) or len(v) != 17:
+        n = len(v) if isinstance(v, list) else type(v).__name__
+        raise _FieldError(fld, f"expected 17 COCO keypoints [u, v, c], got {n}")
+    try:
+        a = np.array(v, dtype=float)
+        ok = a.shape == (17, 3) and bool(np.isfinite(a).all())
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:  # locate the offending keypoint for the message
+        for i, kp in enumerate(v):
+            if not isinstance(kp, list) or len(kp) != 3:
+                raise _FieldError(f"{fld}[{i}]", f"expected [u, v, c], got {json.dumps(kp)[:60]}")
+            for j, x in enumerate(kp):
+                _num(x, f"{fld}[{i}][{j}]")
+        raise _FieldError(fld, "malformed keypoints")
+    c = a[:, 2]
+    bad = np.flatnonzero((c < 0) | (c > 1))
+    if bad.size:
+        raise _FieldError(f"{fld}[{bad[0]}][2]", f"confidence {c[bad[0]]} outside 0..1")
+    return a
+
+
+def _pose(v: Any, fld: str) -> Pose2D:
+    d = _obj(v, fld)
+    return Pose2D(*(_num(_req(d, k, f"{fld}."), f"{fld}.{k}") for k in ("x", "y", "yaw")))
+
+
+def _parse_line(text: str, fld_for_top: str = "<line>") -> dict:
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise _FieldError(None, f"malformed JSON: {e.msg} at column {e.colno}") from None
+    if not isinstance(d, dict):
+        raise _FieldError(None, f"expected a JSON object, got {type(d).__name__}")
+    return d
+
+
+# -- header ----------------------------------------------------------------------
+
+def parse_camera(d: Any, fld: str = "camera") -> CameraModel:
+    """A camera mapping (all of CAMERA_FIELDS required) -> CameraModel, validated like the profile's."""
+    from rpfd.profile import CameraConfig
+
+    d = _obj(d, fld)
+    for k in CAMERA_FIELDS:
+        if k not in d:
+            raise _FieldError(f"{fld}.{k}", "missing")
+    known = {k: d[k] for k in CAMERA_FIELDS}
+    for k in CAMERA_FIELDS:
+        if k == "position":
+            p = known[k]
+            if not isinstance(p, list) or len(p) != 3:
+                raise _FieldError(f"{fld}.position", f"expected [x, y, z], got {json.dumps(p)[:60]}")
+            for i, x in enumerate(p):
+                _num(x, f"{fld}.position[{i}]")
+        else:
+            _num(known[k], f"{fld}.{k}")
+    try:
+        return CameraConfig.model_validate(known).model()
+    except ValidationError as e:
+        err = e.errors()[0]
+        loc = ".".join(str(p) for p in err["loc"])
+        raise _FieldError(f"{fld}.{loc}", f"{err['msg']} (got {err.get('input')!r})") from None
+
+
+@dataclass
+class ObservationHeader:
+    camera: CameraModel
+    keypoints: str = "coco17"
+    extra: dict = field(default_factory=dict)
+
+
+def parse_header(d: dict) -> ObservationHeader:
+    fmt = d.get("format")
+    if fmt is None:
+        raise _FieldError("format", f"missing (expected \"{FORMAT}\"; is this an observation file?)")
+    if fmt != FORMAT:
+        raise _FieldError("format", f"unsupported format {fmt!r}, expected {FORMAT!r}")
+    kp = d.get("keypoints", "coco17")
+    if kp != "coco17":
+        raise _FieldError("keypoints", f"unsupported keypoint layout {kp!r}, expected 'coco17'")
+    if "camera" not in d:
+        raise _FieldError("camera", "missing: the header must give the camera intrinsics and pose")
+    cam = parse_camera(d["camera"])
+    extra = {k: v for k, v in d.items() if k not in ("format", "keypoints", "camera")}
+    return ObservationHeader(cam, kp, extra)
+
+
+def parse_frame(d: dict, prev_t: float | None = None) -> FrameObservations:
+    """One frame object -> FrameObservations (raises _FieldError)."""
+    t = _num(_req(d, "t"), "t")
+    if prev_t is not None and t < prev_t:
+        raise _FieldError("t", f"time goes backwards ({t} after {prev_t})")
+    raw = _req(d, "detections")
+    if not isinstance(raw, list):
+        raise _FieldError("detections", f"expected a list, got {type(raw).__name__}")
+    dets = []
+    for i, rd in enumerate(raw):
+        pre = f"detections[{i}]"
+        rd = _obj(rd, pre)
+        box = _box(_req(rd, "box", f"{pre}."), f"{pre}.box")
+        score = _num(_req(rd, "score", f"{pre}."), f"{pre}.score", lo=0.0, hi=1.0)
+        kps = _keypoints(_req(rd, "keypoints", f"{pre}."), f"{pre}.keypoints")
+        feat = None
+        if rd.get("feature") is not None:
+            fv = rd["feature"]
+            if not isinstance(fv, list) or not fv:
+                raise _FieldError(f"{pre}.feature", "expected a non-empty list of numbers")
+            try:
+                feat = np.array(fv, dtype=float)
+            except (TypeError, ValueError):
+                raise _FieldError(f"{pre}.feature", "expected a list of numbers") from None
+            if feat.ndim != 1 or not np.isfinite(feat).all():
+                raise _FieldError(f"{pre}.feature", "expected a flat list of finite numbers")
+        dets.append(Detection(box=box, score=score, keypoints=kps, feature=feat))
+    odom = _pose(d["odom"], "odom") if d.get("odom") is not None else None
+    target = None
+    if d.get("target") is not None:
+        tv = d["target"]
+        if isinstance(tv, bool) or not isinstance(tv, int):
+            raise _FieldError("target", f"expected a detection index, got {json.dumps(tv)[:40]}")
+        if not 0 <= tv < len(dets):
+            raise _FieldError("target", f"index {tv} out of range ({len(dets)} detections)")
+        target = tv
+    size = None
+    if d.get("image_size") is not None:
+        s = d["image_size"]
+        if isinstance(s, list) and len(s) == 2:
+            size = (int(_num(s[0], "image_size[0]", lo=1)), int(_num(s[1], "image_size[1]", lo=1)))
+    return FrameObservations(t=t, detections=dets, odom=odom, target=target, image_size=size)
+
+
+class ObservationReader:
+    """Streaming reader of an observation file (``"-"`` = standard input).
+
+    ``reader = ObservationReader(path, lenient=False)`` reads and validates the header
+    (``reader.camera``, ``reader.header``); iterating yields FrameObservations one line
+    at a time (once: the file is read as a stream). In lenient mode bad frame lines
+    are skipped: ``reader.skipped`` counts them and ``reader.skipped_errors`` keeps
+    their messages. Usable as a context manager; the file closes at the end of the
+    iteration anyway.
+    """
+
+    def __init__(self, path: str | Path, lenient: bool = False):
+        self.path = "<stdin>" if str(path) == "-" else str(path)
+        self.lenient = lenient
+        self.skipped = 0
+        self.skipped_errors: list[str] = []
+        self.frames_read = 0
+        self.line = 0  # line number of the frame last yielded (1-based)
+        self._n = 0  # line number of the last line read
+        try:
+            self._f = sys.stdin.buffer if str(path) == "-" else open(self.path, "rb")
+        except FileNotFoundError:
+            raise InputFormatError("file not found", path=self.path) from None
+        except OSError as e:
+            raise InputFormatError(f"cannot read: {e.strerror}", path=self.path) from None
+        try:
+            first = ""
+            for raw in self._lines():
+                if raw.strip():
+                    first = raw
+                    break
+            if not first:
+                raise InputFormatError("empty file: no header line", path=self.path)
+            try:
+                self.header = parse_header(_parse_line(first))
+            except _FieldError as e:
+                raise InputFormatError(e.message, path=self.path, line=self._n, field=e.field) from None
+        except BaseException:
+            self.close()
+            raise
+        self.camera = self.header.camera
+
+    def _lines(self) -> Iterator[str]:
+        """Decoded lines; a line that is not UTF-8 is an error of that line."""
+        while True:
+            try:
+                raw = self._f.readline()
+            except OSError as e:
+                raise InputFormatError(f"cannot read: {e.strerror}", path=self.path, line=self._n + 1) from None
+            if not raw:
+                return
+            self._n += 1
+            try:
+                yield raw.decode("utf-8")
+            except UnicodeDecodeError as e:
+                err = InputFormatError(f"not UTF-8 text (byte {e.start})", path=self.path, line=self._n)
+                if not self.lenient or self.frames_read == 0 and not hasattr(self, "header"):
+                    raise err from None
+                self.skipped += 1
+                self.skipped_errors.append(str(err))
+
+    def close(self) -> None:
+        if self._f is not sys.stdin.buffer:
+            self._f.close()
+
+    def __enter__(self) -> "ObservationReader":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __iter__(self) -> Iterator[FrameObservations]:
+        prev_t = None
+        try:
+            for line in self._lines():
+                if not line.strip():
+                    continue
+                try:
+                    frame = parse_frame(_parse_line(line), prev_t)
+                except _FieldError as e:
+                    err = InputFormatError(e.message, path=self.path, line=self._n, field=e.field)
+                    if not self.lenient:
+                        raise err from None
+                    self.skipped += 1
+                    self.skipped_errors.append(str(err))
+                    continue
+                prev_t = frame.t
+                self.frames_read += 1
+                self.line = self._n
+                yield frame
+        finally:
+            self.close()
+
+
+def read_observations(path: str | Path, lenient: bool = False) -> tuple[CameraModel, list[FrameObservations], ObservationReader]:
+    """Read a whole observation file: (camera, frames, reader with the skip counts)."""
+    with ObservationReader(path, lenient) as r:
+        frames = list(r)
+    return r.camera, frames, r
+
+
+# -- writing -------------------------------------------------------------------
+
+def _r(x: float, nd: int) -> float:
+    return round(float(x), nd)
+
+
+def detection_to_json(d: Detection) -> dict:
+    kp = np.asarray(d.keypoints, dtype=float)
+    out = {
+        "box": [_r(v, 2) for v in d.box],
+        "score": _r(d.score, 4),
+        "keypoints": [[_r(k[0], 2), _r(k[1], 2), _r(k[2], 3)] for k in kp],
+    }
+    if d.feature is not None:
+        out["feature"] = [_r(v, 5) for v in np.asarray(d.feature).ravel()]
+    return out
+
+
+def frame_to_json(frame: FrameObservations) -> dict:
+    out: dict[str, Any] = {"t": _r(frame.t, 6), "detections": [detection_to_json(d) for d in frame.detections]}
+    if frame.odom is not None:
+        out["odom"] = {"x": _r(frame.odom.x, 6), "y": _r(frame.odom.y, 6), "yaw": _r(frame.odom.yaw, 7)}
+    if frame.target is not None:
+        out["target"] = int(frame.target)
+    return out
+
+
+def header_to_json(camera: CameraModel, extra: dict | None = None) -> dict:
+    h = {"format": FORMAT, "keypoints": "coco17", "camera": camera.to_dict()}
+    for k, v in (extra or {}).items():
+        if k not in h:
+            h[k] = v
+    return h
+
+
+class _LineWriter:
+    def __init__(self, path: str | Path | IO[str]):
+        if str(path) == "-":
+            path = sys.stdout
+        if hasattr(path, "write"):
+            self._f, self._own = path, False  # type: ignore[assignment]
+            self.path = getattr(path, "name", "<stream>")
+        else:
+            self.path = str(path)
+            try:
+                self._f, self._own = open(self.path, "w", encoding="utf-8"), True
+            except OSError as e:
+                raise InputFormatError(f"cannot write: {e.strerror}", path=self.path) from None
+
+    def _line(self, obj: dict) -> None:
+        self._f.write(json.dumps(obj, separators=(",", ":"), allow_nan=False) + "\n")
+
+    def flush(self) -> None:
+        self._f.flush()
+
+    def close(self) -> None:
+        if self._own:
+            self._f.close()
+        else:
+            self._f.flush()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class ObservationWriter(_LineWriter):
+    """Streaming writer: the header at construction, then ``write(frame)`` per frame."""
+
+    def __init__(self, path: str | Path | IO[str], camera: CameraModel, extra: dict | None = None):
+        super().__init__(path)
+        self._line(header_to_json(camera, extra))
+
+    def write(self, frame: FrameObservations) -> None:
+        self._line(frame_to_json(frame))
+
+
+def write_observations(path: str | Path, camera: CameraModel, frames: list[FrameObservations],
+                       extra: dict | None = None) -> None:
+    with ObservationWriter(path, camera, extra) as w:
+        for fr in frames:
+            w.write(fr)
+
+
+# -- ground truth ----------------------------------------------------------------
+
+@dataclass
+class TargetTruth:
+    """The target's truth at one frame: ground position in base_link (m), full box (px) or None."""
+
+    x: float
+    y: float
+    box: np.ndarray | None = None
+    visible_fraction: float | None = None  # share of the silhouette seen (in the image, not occluded)
+    detection_index: int | None = None  # which detection of the frame is the target (simulator only)
+
+    @property
+    def range(self) -> float:
+        return math.hypot(self.x, self.y)
+
+
+@dataclass
+class GroundTruth:
+    """One ground-truth line: the target (None when out of the camera's view) and optional extras."""
+
+    t: float
+    target: TargetTruth | None
+    robot: Pose2D | None = None  # true robot pose in odom (simulator)
+    detection_ids: list[int] | None = None  # per detection: person id, -1 false positive (simulator)
+
+
+def ground_truth_to_json(g: GroundTruth) -> dict:
+    out: dict[str, Any] = {"t": _r(g.t, 6), "target": None}
+    if g.target is not None:
+        tt: dict[str, Any] = {"x": _r(g.target.x, 5), "y": _r(g.target.y, 5),
+                              "box": None if g.target.box is None else [_r(v, 2) for v in g.target.box]}
+        if g.target.visible_fraction is not None:
+            tt["visible"] = _r(g.target.visible_fraction, 4)
+        if g.target.detection_index is not None:
+            tt["detection_index"] = int(g.target.detection_index)
+        out["target"] = tt
+    if g.robot is not None:
+        out["robot"] = {"x": _r(g.robot.x, 6), "y": _r(g.robot.y, 6), "yaw": _r(g.robot.yaw, 7)}
+    if g.detection_ids is not None:
+        out["detection_ids"] = [int(i) for i in g.detection_ids]
+    return out
+
+
+def parse_ground_truth(d: dict) -> GroundTruth:
+    t = _num(_req(d, "t"), "t")
+    if "target" not in d:
+        raise _FieldError("target", "missing (use null when the target is not in view)")
+    tgt = None
+    if d["target"] is not None:
+        td = _obj(d["target"], "target")
+        box = td.get("box")
+        tgt = TargetTruth(
+            x=_num(_req(td, "x", "target."), "target.x"), y=_num(_req(td, "y", "target."), "target.y"),
+            box=None if box is None else _box(box, "target.box"),
+            visible_fraction=None if td.get("visible") is None else _num(td["visible"], "target.visible", lo=0, hi=1),
+            detection_index=td.get("detection_index") if isinstance(td.get("detection_index"), int) else None,
+        )
+    robot = _pose(d["robot"], "robot") if d.get("robot") is not None else None
+    ids = d.get("detection_ids")
+    return GroundTruth(t=t, target=tgt, robot=robot, detection_ids=list(ids) if isinstance(ids, list) else None)
+
+
+class GroundTruthWriter(_LineWriter):
+    def write(self, g: GroundTruth) -> None:
+        self._line(ground_truth_to_json(g))
+
+
+def write_ground_truth(path: str | Path, truth: list[GroundTruth]) -> None:
+    with GroundTruthWriter(path) as w:
+        for g in truth:
+            w.write(g)
+
+
+def _read_lines(path: str | Path, parse, lenient: bool = False) -> tuple[list, int]:
+    """Parse every non-blank line of a JSON Lines file with ``parse(dict)``; (items, skipped)."""
+    p = str(path)
+    items, skipped = [], 0
+    try:
+        f = open(p, "r", encoding="utf-8")
+    except FileNotFoundError:
+        raise InputFormatError("file not found", path=p) from None
+    except OSError as e:
+        raise InputFormatError(f"cannot read: {e.strerror}", path=p) from None
+    with f:
+        try:
+            for n, line in enumerate(f, 1):
+                if not line.strip():
+                    continue
+                try:
+                    items.append(parse(_parse_line(line)))
+                except _FieldError as e:
+                    if not lenient:
+                        raise InputFormatError(e.message, path=p, line=n, field=e.field) from None
+                    skipped += 1
+        except UnicodeDecodeError:
+            raise InputFormatError("not a UTF-8 text file", path=p) from None
+    return items, skipped
+
+
+def read_ground_truth(path: str | Path, lenient: bool = False) -> list[GroundTruth]:
+    items, _ = _read_lines(path, parse_ground_truth, lenient)
+    if not items:
+        raise InputFormatError("no ground-truth lines", path=str(path))
+    return items
+
+
+# -- estimates ---------------------------------------------------------------------
+
+@dataclass
+class TrackOut:
+    """A track as written to the estimate file: base_link position/velocity at the frame's time."""
+
+    track_id: int
+    x: float
+    y: float
+    vx: float
+    vy: float
+    cov: np.ndarray
+    confirmed: bool = True
+    box: np.ndarray | None = None
+    detection_index: int | None = None
+
+
+@dataclass
+class EstimateFrame:
+    """One estimate line."""
+
+    t: float
+    target: TargetEstimate | None
+    tracks: list[TrackOut] = field(default_factory=list)
+    state: str | None = None
+    confidence: float | None = None
+
+
+def _cov_json(c: np.ndarray | None) -> list | None:
+    if c is None:
+        return None
+    c = np.asarray(c, dtype=float).reshape(2, 2)
+    return [[_r(c[0, 0], 6), _r(c[0, 1], 6)], [_r(c[1, 0], 6), _r(c[1, 1], 6)]]
+
+
+def estimate_to_json(e: EstimateFrame) -> dict:
+    out: dict[str, Any] = {"t": _r(e.t, 6), "target": None}
+    tg = e.target
+    if tg is not None and tg.found:
+        out["target"] = {
+            "track_id": int(tg.track_id), "x": _r(tg.x, 5), "y": _r(tg.y, 5),
+            "vx": _r(tg.vx or 0.0, 5), "vy": _r(tg.vy or 0.0, 5), "cov": _cov_json(tg.cov),
+            "box": None if tg.box is None else [_r(v, 2) for v in tg.box],
+        }
+    out["tracks"] = [{
+        "track_id": int(tr.track_id), "x": _r(tr.x, 5), "y": _r(tr.y, 5), "vx": _r(tr.vx, 5), "vy": _r(tr.vy, 5),
+        "cov": _cov_json(tr.cov), "confirmed": bool(tr.confirmed),
+        "box": None if tr.box is None else [_r(v, 2) for v in tr.box],
+        "detection_index": tr.detection_index,
+    } for tr in e.tracks]
+    if e.state is not None:
+        out["state"] = e.state
+    if e.confidence is not None:
+        out["confidence"] = _r(e.confidence, 4)
+    return out
+
+
+def _cov_parse(v: Any, fld: str) -> np.ndarray | None:
+    if v is None:
+        return None
+    if not (isinstance(v, list) and len(v) == 2 and all(isinstance(r, list) and len(r) == 2 for r in v)):
+        raise _FieldError(fld, "expected a 2x2 matrix")
+    return np.array([[_num(v[i][j], f"{fld}[{i}][{j}]") for j in range(2)] for i in range(2)])
+
+
+def parse_estimate(d: dict) -> EstimateFrame:
+    t = _num(_req(d, "t"), "t")
+    if "target" not in d:
+        raise _FieldError("target", "missing (null when no target is reported)")
+    tgt = None
+    if d["target"] is not None:
+        td = _obj(d["target"], "target")
+        tid = _req(td, "track_id", "target.")
+        if isinstance(tid, bool) or not isinstance(tid, int):
+            raise _FieldError("target.track_id", f"expected an integer, got {json.dumps(tid)[:40]}")
+        box = td.get("box")
+        tgt = TargetEstimate(
+            t=t, track_id=tid, x=_num(_req(td, "x", "target."), "target.x"), y=_num(_req(td, "y", "target."), "target.y"),
+            vx=_num(td.get("vx", 0.0), "target.vx"), vy=_num(td.get("vy", 0.0), "target.vy"),
+            cov=_cov_parse(td.get("cov"), "target.cov"), box=None if box is None else _box(box, "target.box"),
+        )
+    tracks = []
+    raw = d.get("tracks", [])
+    if not isinstance(raw, list):
+        raise _FieldError("tracks", "expected a list")
+    for i, rt in enumerate(raw):
+        pre = f"tracks[{i}]"
+        rt = _obj(rt, pre)
+        box = rt.get("box")
+        tracks.append(TrackOut(
+            track_id=int(_num(_req(rt, "track_id", f"{pre}."), f"{pre}.track_id")),
+            x=_num(_req(rt, "x", f"{pre}."), f"{pre}.x"), y=_num(_req(rt, "y", f"{pre}."), f"{pre}.y"),
+            vx=_num(rt.get("vx", 0.0), f"{pre}.vx"), vy=_num(rt.get("vy", 0.0), f"{pre}.vy"),
+            cov=_cov_parse(rt.get("cov"), f"{pre}.cov"), confirmed=bool(rt.get("confirmed", True)),
+            box=None if box is None else _box(box, f"{pre}.box"),
+            detection_index=rt.get("detection_index") if isinstance(rt.get("detection_index"), int) else None,
+        ))
+    state = d.get("state") if isinstance(d.get("state"), str) else None
+    conf = None if d.get("confidence") is None else _num(d["confidence"], "confidence")
+    if tgt is not None:
+        tgt.state = state or tgt.state
+        tgt.confidence = conf if conf is not None else tgt.confidence
+    return EstimateFrame(t=t, target=tgt, tracks=tracks, state=state, confidence=conf)
+
+
+class EstimateWriter(_LineWriter):
+    """Streaming writer of estimate lines; flushes each line so an abrupt stop loses nothing written."""
+
+    def write(self, e: EstimateFrame) -> None:
+        self._line(estimate_to_json(e))
+        self._f.flush()
+
+
+def write_estimates(path: str | Path, estimates: list[EstimateFrame]) -> None:
+    with EstimateWriter(path) as w:
+        for e in estimates:
+            w.write(e)
+
+
+def read_estimates(path: str | Path, lenient: bool = False) -> list[EstimateFrame]:
+    items, _ = _read_lines(path, parse_estimate, lenient)
+    if not items:
+        raise InputFormatError("no estimate lines", path=str(path))
+    return items

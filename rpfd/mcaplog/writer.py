@@ -1,0 +1,332 @@
+"""MCAP log writer: a background thread so that logging never blocks driving.
+
+* Chunked MCAP (``mcap.writer.Writer``), compressed per chunk; a chunk is closed when
+  it exceeds ``chunk_kib`` or ``flush_s`` after its first message, so a crash loses at
+  most the chunk in progress and the file stays readable up to the last chunk.
+* Rotation by size (``rotate_mb``) or time (``rotate_minutes``); every file carries the
+  profile (attachment ``profile.yaml`` + metadata ``rpfd``) and the latched messages
+  (calibration, static transforms), so each one can be replayed on its own.
+* Disk-space guard: below ``min_free_mb`` free, images are no longer logged; below a
+  quarter of it, nothing is; an I/O error (``ENOSPC``...) closes the file and logging
+  stops until space is back. The robot keeps driving in every case: ``log()`` never
+  raises and never blocks (it drops and counts when the queue is full), unless the
+  logger was made ``blocking`` for offline replay, where nothing may be lost.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import shutil
+import threading
+import time
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+from rpfd import __version__
+from rpfd.daemon.config import LoggingConfig
+from rpfd.mcaplog.messages import JSON_SCHEMAS, TOPICS, proto_schema
+
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+_STOP = object()
+LATCHED = ("/camera/calibration",)
+MCAP_PROFILE = "rpfd"
+
+
+@dataclass
+class LogStats:
+    messages: int = 0
+    dropped_queue: int = 0  # queue full: the writer thread fell behind
+    dropped_disk: int = 0  # disk guard or I/O failure
+    images_skipped: int = 0
+    bytes_written: int = 0
+    files: list[str] = field(default_factory=list)
+    level: str = "full"  # full | no_images | off | failed | disabled
+    last_error: str | None = None
+
+
+class McapLogger:
+    """Thread-backed, rotating MCAP writer. ``log(topic, t_ns, message)`` from any thread."""
+
+    def __init__(self, cfg: LoggingConfig, *, profile_yaml: str = "", metadata: dict[str, str] | None = None,
+                 path: str | Path | None = None, blocking: bool = False, queue_max: int = 512,
+                 free_bytes: Callable[[Path], int] | None = None, open_file: Callable[[Path], Any] | None = None) -> None:
+        self.cfg = cfg
+        self.profile_yaml = profile_yaml
+        self.metadata = {k: str(v) for k, v in (metadata or {}).items()}
+        self.fixed_path = Path(path) if path is not None else None
+        self.directory = self.fixed_path.parent if self.fixed_path else Path(cfg.directory)
+        self.blocking = blocking
+        self.stats = LogStats(level="full" if cfg.enabled else "disabled")
+        self._q: queue.Queue = queue.Queue(maxsize=0 if blocking else queue_max)
+        self._free_bytes = free_bytes or (lambda p: shutil.disk_usage(p).free)
+        self._open_file = open_file or (lambda p: open(p, "wb"))
+        self._thread: threading.Thread | None = None
+        self._writer: Writer | None = None
+        self._stream: Any = None
+        self._channels: dict[str, int] = {}
+        self._latched: dict[str, tuple[int, bytes]] = {}
+        self._file_started = 0.0
+        self._chunk_started: float | None = None
+        self._seq = 0
+        self._last_guard = -1e9
+        self._lock = threading.Lock()
+
+    # -- public API (any thread) ------------------------------------------
+    @property
+    def enabled(self) -> bool:
+        return self.cfg.enabled
+
+    def start(self) -> "McapLogger":
+        if not self.cfg.enabled:
+            return self
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self._thread = threading.Thread(target=self._run, name="rpfd-mcap", daemon=True)
+        self._thread.start()
+        return self
+
+    def log(self, topic: str, t_ns: int, message: Any) -> None:
+        """Queue one message: a foxglove message (``.encode()``), a JSON-able dict, or bytes."""
+        if not self.cfg.enabled:
+            return
+        if self.stats.level == "off" and topic not in LATCHED:
+            self.stats.dropped_disk += 1
+            return
+        self._put((topic, int(t_ns), message, False))
+
+    def log_image(self, t_ns: int, image: np.ndarray | bytes, index: int = 0) -> None:
+        """Queue a frame; BGR ndarray is JPEG-encoded in the writer thread. Subject to image_every and the guard."""
+        if not self.cfg.enabled or not self.cfg.images:
+            return
+        if index % self.cfg.image_every != 0 or self.stats.level != "full":
+            self.stats.images_skipped += 1
+            return
+        self._put(("/camera/image", int(t_ns), image, True))
+
+    def close(self, timeout: float = 5.0) -> None:
+        """Write what is queued, finish the file (summary + footer) and stop the thread."""
+        if self._thread is None:
+            return
+        self._q.put(_STOP)
+        self._thread.join(timeout)
+        self._thread = None
+
+    def __enter__(self) -> "McapLogger":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- writer thread ------------------------------------------------------
+    def _put(self, item: tuple) -> None:
+        try:
+            if self.blocking:
+                self._q.put(item)
+            else:
+                self._q.put_nowait(item)
+        except queue.Full:
+            self.stats.dropped_queue += 1
+
+    def _run(self) -> None:
+        while True:
+            try:
+                item = self._q.get(timeout=0.2)
+            except queue.Empty:
+                item = None
+            if item is _STOP:
+                self._finish_file()
+                return
+            now = time.monotonic()
+            self._guard(now)
+            if item is not None:
+                self._handle(item)
+            if self._writer is not None and self._chunk_started is not None and now - self._chunk_started >= self.cfg.flush_s:
+                self._safe(lambda: self._writer.flush())  # type: ignore[union-attr]
+                self._chunk_started = None
+            if self._writer is not None and self.fixed_path is None and self._needs_rotation(now):
+                self._finish_file()
+
+    def _handle(self, item: tuple) -> None:
+        topic, t_ns, message, is_image = item
+        if self.stats.level in ("off", "failed"):
+            self.stats.dropped_disk += 1
+            return
+        if is_image and self.stats.level != "full":
+            self.stats.images_skipped += 1
+            return
+        try:
+            data = self._encode(topic, t_ns, message, is_image)
+        except Exception as e:  # a bad message must not stop logging of the rest
+            self.stats.last_error = f"{topic}: cannot encode: {e}"
+            return
+        if self._writer is None and not self._open_next():
+            self.stats.dropped_disk += 1
+            return
+        if topic in LATCHED:  # re-written at the start of each rotated file
+            self._latched[topic] = (t_ns, data)
+        self._write(topic, t_ns, data)
+
+    def _encode(self, topic: str, t_ns: int, message: Any, is_image: bool) -> bytes:
+        if is_image:
+            if isinstance(message, (bytes, bytearray)):
+                jpeg = bytes(message)
+            else:
+                import cv2
+
+                ok, buf = cv2.imencode(".jpg", message, [cv2.IMWRITE_JPEG_QUALITY, self.cfg.jpeg_quality])
+                if not ok:
+                    raise ValueError("JPEG encoding failed")
+                jpeg = buf.tobytes()
+            from rpfd.mcaplog.messages import compressed_image
+
+            return compressed_image(t_ns, jpeg).encode()
+        if isinstance(message, (bytes, bytearray)):
+            return bytes(message)
+        if isinstance(message, dict):
+            return json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
+        return message.encode()
+
+    def _channel(self, topic: str) -> int:
+        cid = self._channels.get(topic)
+        if cid is not None:
+            return cid
+        assert self._writer is not None
+        schema_name, kind = TOPICS.get(topic, ("rpfd.Json", "json"))
+        if kind == "proto":
+            name, enc, data = proto_schema(schema_name)
+            sid = self._writer.register_schema(name=name, encoding=enc, data=data)
+            cid = self._writer.register_channel(topic=topic, message_encoding="protobuf", schema_id=sid)
+        else:
+            schema = JSON_SCHEMAS.get(schema_name, {"type": "object"})
+            sid = self._writer.register_schema(name=schema_name, encoding="jsonschema",
+                                               data=json.dumps(schema).encode())
+            cid = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=sid)
+        self._channels[topic] = cid
+        return cid
+
+    def _write(self, topic: str, t_ns: int, data: bytes) -> None:
+        def do() -> None:
+            cid = self._channel(topic)
+            self._writer.add_message(channel_id=cid, log_time=t_ns, publish_time=t_ns, data=data,  # type: ignore
+                                     sequence=self._seq)
+        if self._safe(do):
+            self._seq += 1
+            self.stats.messages += 1
+            self.stats.bytes_written += len(data)
+            if self._chunk_started is None:
+                self._chunk_started = time.monotonic()
+
+    def _safe(self, fn: Callable[[], Any]) -> bool:
+        """Run a write; an OSError (disk full, unplugged stick) degrades logging instead of raising."""
+        try:
+            fn()
+            return True
+        except OSError as e:
+            self.stats.level = "failed"
+            self.stats.last_error = f"{e.strerror or e}"
+            self.stats.dropped_disk += 1
+            self._abandon_file()
+            return False
+
+    def _abandon_file(self) -> None:
+        # The file stays readable up to its last complete chunk; do not try to finish it.
+        try:
+            if self._stream is not None:
+                self._stream.close()
+        except OSError:
+            pass
+        self._writer, self._stream, self._channels = None, None, {}
+
+    def _guard(self, now: float) -> None:
+        if now - self._last_guard < 2.0:
+            return
+        self._last_guard = now
+        try:
+            free_mb = self._free_bytes(self.directory) / 1e6
+        except OSError as e:
+            self.stats.last_error = f"disk check: {e}"
+            return
+        limit = self.cfg.min_free_mb
+        if free_mb < limit / 4:
+            level = "off"
+        elif free_mb < limit:
+            level = "no_images"
+        else:
+            level = "full"
+        if level == "off" and self._writer is not None:
+            self._finish_file()
+        self.stats.level = level  # also clears "failed" once space is back
+
+    def _needs_rotation(self, now: float) -> bool:
+        try:
+            size = self._stream.tell()
+        except (OSError, AttributeError, ValueError):
+            return False
+        return size > self.cfg.rotate_mb * 1e6 or now - self._file_started > self.cfg.rotate_minutes * 60.0
+
+    def _next_path(self) -> Path:
+        if self.fixed_path is not None:
+            return self.fixed_path
+        stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
+        n = len(self.stats.files)
+        return self.directory / f"{self.cfg.prefix}-{stamp}-{n:03d}.mcap"
+
+    def _open_next(self) -> bool:
+        if self.fixed_path is not None and self.stats.files:
+            return False  # a fixed output is one file; once failed it is not reopened over
+        path = self._next_path()
+        try:
+            self._stream = self._open_file(path)
+            w = Writer(self._stream, chunk_size=self.cfg.chunk_kib * 1024, compression=_COMPRESSION[self.cfg.compression])
+            w.start(profile=MCAP_PROFILE, library=f"rpfd {__version__}")
+            meta = {"version": __version__, **self.metadata, "file_index": str(len(self.stats.files))}
+            w.add_metadata("rpfd", meta)
+            if self.profile_yaml:
+                w.add_attachment(create_time=time.time_ns(), log_time=time.time_ns(), name="profile.yaml",
+                                 media_type="application/yaml", data=self.profile_yaml.encode())
+            self._writer = w
+            self._channels = {}
+            self._file_started = time.monotonic()
+            self.stats.files.append(str(path))
+            self._prune()
+            for topic, (t_ns, data) in list(self._latched.items()):
+                self._write(topic, t_ns, data)
+            return True
+        except OSError as e:
+            self.stats.level = "failed"
+            self.stats.last_error = f"{path}: {e.strerror or e}"
+            self._abandon_file()
+            return False
+
+    def _finish_file(self) -> None:
+        if self._writer is None:
+            return
+        w, s = self._writer, self._stream
+        self._writer = None
+        try:
+            w.finish()
+            s.close()
+        except OSError as e:
+            self.stats.level = "failed"
+            self.stats.last_error = f"{e.strerror or e}"
+            try:
+                s.close()
+            except OSError:
+                pass
+        self._stream, self._channels, self._chunk_started = None, {}, None
+
+    def _prune(self) -> None:
+        if self.cfg.keep_files <= 0 or self.fixed_path is not None:
+            return
+        logs = sorted(self.directory.glob(f"{self.cfg.prefix}-*.mcap"))
+        for old in logs[: max(0, len(logs) - self.cfg.keep_files)]:
+            try:
+                old.unlink()
+            except OSError:
+                pass

@@ -1,0 +1,294 @@
+"""``rpfd detect INPUT -o OBS.jsonl [--draw OUT] [--profile FILE]``: people + joints from real pixels.
+
+INPUT is a video file, an image or a folder of images (more kinds plug into
+:data:`FRAME_READERS`, e.g. MCAP logs: ``FRAME_READERS[".mcap"] = my_reader``).
+Writes ``rpfd.observations/1`` (REFERENCE.md section 3): a header with the
+profile's camera, its width/height set to the real frame size (intrinsics
+scaled by the same factor when the aspect ratio matches, else the principal
+point moved to the image centre), then one line per frame, flushed as it is
+written so that an interrupted run keeps every frame already processed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from rpfd.errors import InputFormatError, RpfdError
+
+IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm"}
+VIDEO_SUFFIXES = {".avi", ".mp4", ".mkv", ".mov", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv", ".mjpeg"}
+FORMAT = "rpfd.observations/1"
+
+
+@dataclass
+class InputFrame:
+    t: float  # s, from the file (video position) or index / fps (images)
+    image: np.ndarray  # BGR uint8
+    name: str  # file name / frame label, for messages and overlays
+
+
+# suffix -> function(path, fps) -> iterator of InputFrame. Extension point for other engineers (MCAP logs).
+FRAME_READERS: dict[str, Callable[[Path, float], Iterator[InputFrame]]] = {}
+
+
+def read_image(path: Path) -> np.ndarray:
+    """BGR uint8 image; InputFormatError naming the file when it cannot be decoded."""
+    buf = np.fromfile(str(path), dtype=np.uint8) if path.is_file() else None
+    if buf is None:
+        raise InputFormatError("image file not found", path=str(path))
+    img = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+    if img is None:
+        raise InputFormatError("cannot decode image (unreadable, truncated or not an image)", path=str(path))
+    return img
+
+
+def _iter_video(path: Path, fps: float) -> Iterator[InputFrame]:
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        raise InputFormatError("cannot open video (unreadable, truncated or unsupported codec)", path=str(path))
+    try:
+        vfps = cap.get(cv2.CAP_PROP_FPS)
+        vfps = vfps if vfps and np.isfinite(vfps) and vfps > 0 else fps
+        i = 0
+        while True:
+            ok, img = cap.read()
+            if not ok:
+                break
+            pos = cap.get(cv2.CAP_PROP_POS_MSEC) / 1e3
+            yield InputFrame(t=pos if (pos > 0 or i == 0) else i / vfps, image=img, name=f"{path.name}#{i}")
+            i += 1
+        if i == 0:
+            raise InputFormatError("video has no decodable frame", path=str(path))
+    finally:
+        cap.release()
+
+
+def _iter_folder(path: Path, fps: float) -> Iterator[InputFrame]:
+    files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
+    if not files:
+        raise InputFormatError(f"no images ({', '.join(sorted(IMAGE_SUFFIXES))}) in folder", path=str(path))
+    for i, f in enumerate(files):
+        yield InputFrame(t=i / fps, image=read_image(f), name=f.name)
+
+
+def frame_count(path: Path) -> int | None:
+    """Number of frames when cheaply known (for the progress bar)."""
+    if path.is_dir():
+        return sum(1 for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    s = path.suffix.lower()
+    if s in IMAGE_SUFFIXES:
+        return 1
+    if s in VIDEO_SUFFIXES:
+        cap = cv2.VideoCapture(str(path))
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
+        cap.release()
+        return n or None
+    return None
+
+
+def iter_frames(path: str | Path, fps: float = 10.0) -> Iterator[InputFrame]:
+    """Frames of a video, an image or a folder of images (sorted by name), in order.
+
+    ``fps`` times the frames of image folders (and videos without a frame rate).
+    Other formats: register a reader in :data:`FRAME_READERS` by suffix.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise InputFormatError("input not found", path=str(p))
+    if p.is_dir():
+        return _iter_folder(p, fps)
+    s = p.suffix.lower()
+    if s in FRAME_READERS:
+        return FRAME_READERS[s](p, fps)
+    if s in IMAGE_SUFFIXES:
+        return iter([InputFrame(t=0.0, image=read_image(p), name=p.name)])
+    if s in VIDEO_SUFFIXES:
+        return _iter_video(p, fps)
+    known = sorted(IMAGE_SUFFIXES | VIDEO_SUFFIXES | set(FRAME_READERS))
+    raise InputFormatError(f"unsupported input format '{s or '(none)'}' (known: {' '.join(known)}, or a folder)",
+                           path=str(p))
+
+
+# -- observation file -------------------------------------------------------------
+
+def camera_for_frame(camera: dict, width: int, height: int) -> dict:
+    """The profile camera with width/height set to the real frame size.
+
+    Same aspect ratio -> the same camera at another resolution: fx, fy, cx, cy
+    scale by width / profile width. Otherwise the intrinsics cannot be inferred:
+    keep fx, fy and put the principal point at the centre (and say so).
+    """
+    cam = dict(camera)
+    cam["position"] = list(cam.get("position", (0.0, 0.0, 1.0)))
+    w0, h0 = float(cam["width"]), float(cam["height"])
+    if (w0, h0) != (width, height):
+        if abs(width / height - w0 / h0) < 1e-3:
+            k = width / w0
+            for key in ("fx", "fy", "cx", "cy"):
+                cam[key] = float(cam[key]) * k
+        else:
+            print(f"rpfd detect: warning: frame {width}x{height} differs in aspect from the profile camera "
+                  f"{int(w0)}x{int(h0)}: principal point set to the image centre, focal lengths kept",
+                  file=sys.stderr)
+            cam["cx"], cam["cy"] = (width - 1) / 2.0, (height - 1) / 2.0
+    cam["width"], cam["height"] = int(width), int(height)
+    return cam
+
+
+def _r(v: float, nd: int) -> float:
+    v = float(v)
+    return round(v, nd) if math.isfinite(v) else 0.0
+
+
+def detection_json(d) -> dict:
+    out = {"box": [_r(v, 2) for v in d.box], "score": _r(d.score, 4),
+           "keypoints": [[_r(u, 2), _r(v, 2), _r(c, 4)] for u, v, c in np.asarray(d.keypoints)]}
+    if d.feature is not None:
+        out["feature"] = [_r(v, 5) for v in np.asarray(d.feature)]
+    return out
+
+
+def frame_json(obs) -> dict:
+    out: dict = {"t": _r(obs.t, 6), "detections": [detection_json(d) for d in obs.detections]}
+    if obs.odom is not None:
+        out["odom"] = {"x": obs.odom.x, "y": obs.odom.y, "yaw": obs.odom.yaw}
+    if obs.target is not None:
+        out["target"] = int(obs.target)
+    return out
+
+
+class ObservationFileWriter:
+    """Writes ``rpfd.observations/1`` line by line, flushing each frame."""
+
+    def __init__(self, path: str | Path, header: dict):
+        self.path = Path(path)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.f = open(self.path, "w", encoding="utf-8")
+        except OSError as e:
+            raise RpfdError(f"{self.path}: cannot write observations: {e.strerror}") from None
+        self._line(header)
+
+    def _line(self, obj: dict) -> None:
+        try:
+            self.f.write(json.dumps(obj, separators=(",", ":")) + "\n")
+            self.f.flush()
+        except OSError as e:
+            raise RpfdError(f"{self.path}: write failed: {e.strerror}") from None
+
+    def write(self, obs) -> None:
+        self._line(frame_json(obs))
+
+    def close(self) -> None:
+        self.f.close()
+
+
+# -- overlay output -------------------------------------------------------------
+
+class OverlayWriter:
+    """--draw: a video for video input, an image for one image, a folder of images for a folder."""
+
+    def __init__(self, out: Path, input_path: Path, fps: float):
+        self.out, self.fps = out, fps
+        self.is_video = out.suffix.lower() in VIDEO_SUFFIXES
+        self.is_image = out.suffix.lower() in IMAGE_SUFFIXES
+        if not (self.is_video or self.is_image):
+            out.mkdir(parents=True, exist_ok=True)
+        self.vw: cv2.VideoWriter | None = None
+        self.n = 0
+
+    def write(self, image: np.ndarray, name: str) -> None:
+        if self.is_video:
+            if self.vw is None:
+                fourcc = cv2.VideoWriter_fourcc(*("MJPG" if self.out.suffix.lower() == ".avi" else "mp4v"))
+                self.vw = cv2.VideoWriter(str(self.out), fourcc, self.fps, (image.shape[1], image.shape[0]))
+                if not self.vw.isOpened():
+                    raise RpfdError(f"{self.out}: cannot open video writer")
+            self.vw.write(image)
+        elif self.is_image:
+            target = self.out if self.n == 0 else self.out.with_name(f"{self.out.stem}_{self.n:05d}{self.out.suffix}")
+            if not cv2.imwrite(str(target), image):
+                raise RpfdError(f"{target}: cannot write image")
+        else:
+            stem = Path(name.replace("#", "_")).stem
+            if not cv2.imwrite(str(self.out / f"{self.n:05d}_{stem}.png"), image):
+                raise RpfdError(f"{self.out}: cannot write overlay image")
+        self.n += 1
+
+    def close(self) -> None:
+        if self.vw is not None:
+            self.vw.release()
+
+
+# -- command --------------------------------------------------------------------
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("input", help="video file, image, or folder of images")
+    p.add_argument("-o", "--output", required=True, help="observation file to write (rpfd.observations/1 JSON lines)")
+    p.add_argument("--draw", metavar="OUT", help="overlay: a video (.avi/.mp4), an image, or a folder for images")
+    p.add_argument("--profile", help="robot profile YAML (camera + perception section); default: built-in")
+    p.add_argument("--fps", type=float, default=10.0, help="frame rate of image folders (default 10)")
+    p.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from rpfd.perception.draw import draw_detections
+    from rpfd.perception.pipeline import Perception
+    from rpfd.profile import load_profile
+
+    profile = load_profile(args.profile)
+    src = Path(args.input)
+    frames = iter_frames(src, fps=args.fps)  # validates the input before the model loads
+    total = frame_count(src)
+    if args.max_frames is not None:
+        total = min(total, args.max_frames) if total else args.max_frames
+    perception = Perception(profile.perception)
+    writer: ObservationFileWriter | None = None
+    overlay = OverlayWriter(Path(args.draw), src, args.fps) if args.draw else None
+    n = people = 0
+    try:
+        # Not a terminal (CI log): a line every 10 s instead of a redraw per frame.
+        interval = 0.1 if sys.stderr.isatty() else 10.0
+        with tqdm(total=total, unit="frame", disable=args.quiet, file=sys.stderr, desc="detect",
+                  mininterval=interval) as bar:
+            for fr in frames:
+                if args.max_frames is not None and n >= args.max_frames:
+                    break
+                obs = perception.process(fr.image, fr.t)
+                if writer is None:  # header needs the real frame size
+                    h, w = fr.image.shape[:2]
+                    header = {
+                        "format": FORMAT, "keypoints": "coco17",
+                        "camera": camera_for_frame(profile.camera.model_dump(), w, h),
+                        "source": str(src), "detector": profile.perception.detector,
+                        "appearance": profile.perception.appearance.backend,
+                    }
+                    writer = ObservationFileWriter(args.output, header)
+                writer.write(obs)
+                if overlay is not None:
+                    overlay.write(draw_detections(fr.image, obs.detections, label=f"{fr.name} t={fr.t:.2f}s"), fr.name)
+                n += 1
+                people += len(obs.detections)
+                bar.update(1)
+                bar.set_postfix(people=len(obs.detections))
+    finally:
+        if writer is not None:
+            writer.close()
+        if overlay is not None:
+            overlay.close()
+        perception.close()
+    print(f"rpfd detect: {n} frames, {people} detections ({people / max(n, 1):.2f}/frame) -> {args.output}",
+          file=sys.stderr)
+    return 0

@@ -1,0 +1,44 @@
+"""The perception stage as one object: image in, :class:`rpfd.types.FrameObservations` out.
+
+    with Perception(profile.perception) as p:
+        obs = p.process(image_bgr, t)       # detector + appearance vectors
+
+Used by ``rpfd detect`` and by the daemon (source -> perception -> tracking).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rpfd.perception.appearance import AppearanceExtractor, create_appearance
+from rpfd.perception.base import Detector, create_detector
+from rpfd.perception.config import PerceptionConfig
+from rpfd.types import FrameObservations
+
+
+class Perception:
+    def __init__(self, cfg: PerceptionConfig | None = None, *, detector: Detector | None = None,
+                 appearance: AppearanceExtractor | None | bool = True):
+        """``appearance=True`` builds the profile's extractor; pass an instance, or None/False for none."""
+        self.cfg = cfg or PerceptionConfig()
+        self.detector = detector or create_detector(self.cfg)
+        if appearance is True:
+            self.appearance = create_appearance(self.cfg)
+        else:
+            self.appearance = appearance or None
+
+    def process(self, image_bgr: np.ndarray, t: float) -> FrameObservations:
+        dets = self.detector.detect(image_bgr)
+        if self.appearance is not None and dets:
+            self.appearance.annotate(image_bgr, dets)
+        h, w = image_bgr.shape[:2]
+        return FrameObservations(t=float(t), detections=dets, image_size=(int(w), int(h)))
+
+    def close(self) -> None:
+        self.detector.close()
+
+    def __enter__(self) -> "Perception":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

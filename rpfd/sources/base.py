@@ -1,0 +1,72 @@
+"""The frame-source interface: where images (or, for the simulated world and logs, detections) come from.
+
+A source's ``read()`` blocks until the next frame and returns it, or ``None`` when a
+finite source has ended; the daemon calls it from an I/O thread so that a slow
+camera never stalls the control loop. ``Frame.t`` is left to the daemon, which stamps
+each frame with the pipeline clock on arrival; ``Frame.media_t`` keeps the source's
+own timestamp (device clock, file position).
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rpfd.errors import RpfdError
+from rpfd.types import FrameObservations, Pose2D
+
+
+class SourceError(RpfdError):
+    """A frame source cannot be opened or failed for good (the message names the device/file)."""
+
+
+@dataclass
+class Frame:
+    """One captured frame. ``image`` is BGR uint8 (H, W, 3); ``observations`` replaces it for sources
+    that bypass perception (the simulated world, a log replayed from its detections)."""
+
+    index: int
+    media_t: float  # source timestamp, s (device clock, file position, log time)
+    image: np.ndarray | None = None
+    observations: FrameObservations | None = None
+    t: float = 0.0  # pipeline clock at capture, set by the daemon
+    depth: np.ndarray | None = None  # uint16 depth image (RealSense, optional)
+    depth_scale: float | None = None  # metres per depth unit
+    imu: list[dict[str, Any]] = field(default_factory=list)  # IMU samples since the previous frame
+    jpeg: bytes | None = None  # the compressed form when the source has it (logs): logged as is
+    odom: Pose2D | None = None  # robot pose at capture when the source knows it (sim, logs); else the driver's
+
+
+class FrameSource(abc.ABC):
+    """A camera, file or log. Not thread-safe: one reader thread."""
+
+    #: True when the source ends by itself (files, logs); False for cameras.
+    finite: bool = True
+    #: recorded media are paced by their own timestamps when ``realtime`` is set.
+    realtime: bool = False
+
+    def __init__(self) -> None:
+        # Intrinsics when the source knows them (device, log): width, height, fx, fy, cx, cy.
+        self.intrinsics: dict[str, float] | None = None
+        self.status: dict[str, Any] = {}
+
+    @abc.abstractmethod
+    def open(self) -> None:
+        """Open the device/file; raise :class:`SourceError` if it cannot be."""
+
+    @abc.abstractmethod
+    def read(self) -> Frame | None:
+        """The next frame (blocking); None at the end of a finite source."""
+
+    def close(self) -> None:  # noqa: B027 - optional
+        """Release the device/file. Idempotent."""
+
+    def __enter__(self) -> "FrameSource":
+        self.open()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,133 @@
+"""OpenCV sources: a video file, a webcam, a folder of images."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from rpfd.sources.base import Frame, FrameSource, SourceError
+
+IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm"}
+
+
+class VideoSource(FrameSource):
+    """Frames of a video file (anything OpenCV's FFmpeg backend reads), timestamps from the file."""
+
+    finite = True
+
+    def __init__(self, path: str | Path, fps: float = 30.0, loop: bool = False, realtime: bool = True) -> None:
+        super().__init__()
+        self.path = Path(path)
+        self.default_fps = fps
+        self.loop = loop
+        self.realtime = realtime
+        self._cap: cv2.VideoCapture | None = None
+        self._index = 0
+
+    def open(self) -> None:
+        if not self.path.is_file():
+            raise SourceError(f"{self.path}: video file not found")
+        cap = cv2.VideoCapture(str(self.path))
+        if not cap.isOpened():
+            raise SourceError(f"{self.path}: OpenCV cannot open this video")
+        self._cap = cap
+        fps = cap.get(cv2.CAP_PROP_FPS)
+        self.fps = float(fps) if fps and fps > 0 and np.isfinite(fps) else self.default_fps
+        self.status = {"path": str(self.path), "fps": self.fps,
+                       "frames": int(cap.get(cv2.CAP_PROP_FRAME_COUNT))}
+
+    def read(self) -> Frame | None:
+        if self._cap is None:
+            raise SourceError(f"{self.path}: read() before open()")
+        ok, img = self._cap.read()
+        if not ok:
+            if not self.loop or self._index == 0:
+                return None
+            self._cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
+            ok, img = self._cap.read()
+            if not ok:
+                return None
+        # Frame count / rate: monotonic across loops, the same on every OpenCV backend.
+        f = Frame(index=self._index, media_t=self._index / self.fps, image=img)
+        self._index += 1
+        return f
+
+    def close(self) -> None:
+        if self._cap is not None:
+            self._cap.release()
+            self._cap = None
+
+
+class WebcamSource(FrameSource):
+    """A V4L2/UVC camera through OpenCV (``/dev/videoN``); timestamps are arrival times."""
+
+    finite = False
+
+    def __init__(self, device: int = 0, width: int | None = None, height: int | None = None, fps: float = 30.0) -> None:
+        super().__init__()
+        self.device, self.width, self.height, self.fps = device, width, height, fps
+        self._cap: cv2.VideoCapture | None = None
+        self._index = 0
+
+    def open(self) -> None:
+        cap = cv2.VideoCapture(self.device)
+        if not cap.isOpened():
+            raise SourceError(f"webcam /dev/video{self.device}: cannot open (is it plugged in, and may we read it?)")
+        if self.width and self.height:
+            cap.set(cv2.CAP_PROP_FRAME_WIDTH, self.width)
+            cap.set(cv2.CAP_PROP_FRAME_HEIGHT, self.height)
+        cap.set(cv2.CAP_PROP_FPS, self.fps)
+        cap.set(cv2.CAP_PROP_BUFFERSIZE, 1)  # latency beats throughput: no stale frames in the driver
+        self._cap = cap
+        self.status = {"device": self.device}
+
+    def read(self) -> Frame | None:
+        if self._cap is None:
+            raise SourceError(f"webcam /dev/video{self.device}: read() before open()")
+        ok, img = self._cap.read()
+        if not ok:
+            raise SourceError(f"webcam /dev/video{self.device}: no frame (unplugged?)")
+        f = Frame(index=self._index, media_t=time.monotonic(), image=img)
+        self._index += 1
+        return f
+
+    def close(self) -> None:
+        if self._cap is not None:
+            self._cap.release()
+            self._cap = None
+
+
+class ImageFolderSource(FrameSource):
+    """Every image of a folder, sorted by name, at a given frame rate."""
+
+    finite = True
+
+    def __init__(self, path: str | Path, fps: float = 10.0, loop: bool = False, realtime: bool = True) -> None:
+        super().__init__()
+        self.path = Path(path)
+        self.fps, self.loop, self.realtime = fps, loop, realtime
+        self._files: list[Path] = []
+        self._index = 0
+
+    def open(self) -> None:
+        if not self.path.is_dir():
+            raise SourceError(f"{self.path}: image folder not found")
+        self._files = sorted(p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not self._files:
+            raise SourceError(f"{self.path}: no images ({', '.join(sorted(IMAGE_SUFFIXES))})")
+        self.status = {"path": str(self.path), "images": len(self._files)}
+
+    def read(self) -> Frame | None:
+        n = len(self._files)
+        if self._index >= n and not self.loop:
+            return None
+        p = self._files[self._index % n]
+        img = cv2.imread(str(p), cv2.IMREAD_COLOR)
+        if img is None:
+            raise SourceError(f"{p}: cannot decode image")
+        f = Frame(index=self._index, media_t=self._index / self.fps, image=img)
+        self._index += 1
+        return f

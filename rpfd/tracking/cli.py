@@ -1,0 +1,139 @@
+"""``rpfd track``: run tracking + identification over an observation file, write the estimates.
+
+The camera comes from the file's header, unless ``--profile`` is given (then the
+profile's ``camera`` applies, with its ``tracker`` and ``identification``
+sections). The person to follow is the one named by ``"target"`` on the first
+frame, else the identifier's automatic choice (nearest confirmed person ahead),
+or ``--target-id``. One estimate line per input frame (REFERENCE.md sec. 3), in
+base_link at that frame, flushed as it is written: if a later line of the input
+is bad the command stops with one line naming the file, line and field, and
+everything written before stays valid.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from rpfd.errors import InputFormatError
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("observations", help="observation file (rpfd.observations/1 JSON Lines); - = standard input")
+    p.add_argument("-o", "--output", required=True, help="estimate file to write (JSON Lines); - = standard output")
+    p.add_argument("--method", choices=("visible-joint", "single-joint"), default=None,
+                   help="tracking method (default: the profile's tracker.method)")
+    p.add_argument("--profile", help="robot profile (YAML); its camera overrides the file header's")
+    p.add_argument("--lenient", action="store_true", help="skip malformed frame lines (counted) instead of failing")
+    p.add_argument("--quiet", action="store_true", help="no summary on stderr")
+    try:
+        from rpfd.ident.cli import add_identification_arguments
+
+        add_identification_arguments(p)
+    except ModuleNotFoundError:  # identification stage not installed: track without it
+        pass
+
+
+def _stages(args: argparse.Namespace, header_camera):
+    """(camera, tracker, identifier or None) from the profile or the defaults."""
+    from rpfd.tracking import make_tracker
+    from rpfd.tracking.config import TrackerConfig
+
+    if args.profile:
+        from rpfd.profile import load_profile
+
+        prof = load_profile(args.profile)
+        camera = prof.camera.model()
+        tcfg, icfg = prof.tracker, prof.identification
+    else:
+        camera, tcfg, icfg = header_camera, TrackerConfig(), None
+    tracker = make_tracker(args.method, camera, tcfg)
+    try:
+        from rpfd.ident.cli import identifier_from_args
+    except ModuleNotFoundError:
+        return camera, tracker, None
+    return camera, tracker, identifier_from_args(args, icfg, camera)
+
+
+def _nearest_ahead(frame, tracks, state: dict):
+    """Fallback target choice without the identification stage: the frame's target, else the nearest track ahead."""
+    from rpfd.tracking import track_in_base
+    from rpfd.types import TargetEstimate
+
+    by_id = {tr.track_id: tr for tr in tracks}
+    if state.get("id") not in by_id:
+        state["id"] = None
+        if frame.target is not None:
+            state["id"] = next((tr.track_id for tr in tracks if tr.detection_index == frame.target), None)
+        if state["id"] is None:
+            ahead = [(track_in_base(tr, frame.odom)[0], tr.track_id) for tr in tracks if tr.confirmed]
+            ahead = [a for a in ahead if a[0] > 0]
+            state["id"] = min(ahead)[1] if ahead else None
+    tr = by_id.get(state["id"])
+    if tr is None:
+        return TargetEstimate(t=frame.t, track_id=None, state="initial")
+    x, y, vx, vy, cov = track_in_base(tr, frame.odom)
+    return TargetEstimate(t=frame.t, track_id=tr.track_id, x=x, y=y, vx=vx, vy=vy, cov=cov, box=tr.box,
+                          state="tracking", confidence=1.0)
+
+
+def estimate_frame(frame, tracks, target) -> "EstimateFrame":
+    """One estimate line from the tracks (odom) and the identifier's target (base_link)."""
+    from rpfd.io.observations import EstimateFrame, TrackOut
+    from rpfd.tracking import track_in_base
+
+    outs = []
+    for tr in tracks:
+        x, y, vx, vy, cov = track_in_base(tr, frame.odom)
+        outs.append(TrackOut(tr.track_id, x, y, vx, vy, cov, tr.confirmed, tr.box, tr.detection_index))
+    found = target is not None and target.found
+    return EstimateFrame(t=frame.t, target=target if found else None, tracks=outs,
+                         state=getattr(target, "state", None), confidence=getattr(target, "confidence", None))
+
+
+def track_frames(frames, camera, tracker, ident=None, timings: list | None = None):
+    """Run tracker (+ identifier) over frames, yielding one EstimateFrame per frame.
+
+    Without an identifier the target is the frame's named person, else the nearest track ahead.
+    ``timings``, if given, receives the per-frame processing time (s) of the stages.
+    """
+    fallback_state: dict = {}
+    for frame in frames:
+        t0 = time.perf_counter()
+        if frame.image_size is None:
+            frame.image_size = (camera.width, camera.height)
+        tracks = tracker.update(frame)
+        target = ident.update(frame, tracks) if ident is not None else _nearest_ahead(frame, tracks, fallback_state)
+        if timings is not None:
+            timings.append(time.perf_counter() - t0)
+        yield estimate_frame(frame, tracks, target)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rpfd.io.observations import EstimateWriter, ObservationReader
+
+    reader = ObservationReader(args.observations, lenient=args.lenient)
+    camera, tracker, ident = _stages(args, reader.camera)
+    n = reported = 0
+    timings: list[float] = []
+    with EstimateWriter(args.output) as out:
+        try:
+            for est in track_frames(reader, camera, tracker, ident, timings):
+                out.write(est)
+                n += 1
+                reported += est.target is not None
+        except InputFormatError as e:
+            if e.path is None:  # raised by a stage about a frame's content: say where it came from
+                raise InputFormatError(str(e), path=args.observations, line=reader.line) from None
+            raise
+    if n == 0 and reader.skipped == 0:
+        raise InputFormatError("no frame lines after the header", path=args.observations)
+    if not args.quiet:
+        cost = sum(timings)
+        msg = (f"{args.output}: {n} frames, target reported on {reported} ({100.0 * reported / max(n, 1):.1f} %), "
+               f"{1e3 * cost / max(n, 1):.2f} ms/frame")
+        if reader.skipped:
+            msg += f"; skipped {reader.skipped} malformed frame line(s), first: {reader.skipped_errors[0]}"
+        print(msg, file=sys.stderr)
+    return 0

@@ -1,0 +1,60 @@
+"""Shared helpers of the daemon tests (not a test module)."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from pathlib import Path
+
+from drivers.mock import MockDriver
+from rpfd.daemon import clock
+from rpfd.daemon.pipeline import Daemon
+from rpfd.profile import load_profile
+
+REPO = Path(__file__).resolve().parents[1]
+SIM_PROFILE = REPO / "configs" / "sim.yaml"
+
+
+class RecordingMock(MockDriver):
+    """The mock driver, recording (monotonic time, what) for every command() and stop()."""
+
+    def __init__(self, cfg):
+        super().__init__(cfg)
+        self.calls: list[tuple[float, str, tuple[float, float, float]]] = []
+
+    def command(self, twist):
+        self.calls.append((time.monotonic(), "command", (twist.vx, twist.vy, twist.wz)))
+        super().command(twist)
+
+    def stop(self):
+        self.calls.append((time.monotonic(), "stop", (0.0, 0.0, 0.0)))
+        super().stop()
+
+
+def sim_profile(tmp_path, duration: float = 8.0, **sections):
+    prof = load_profile(SIM_PROFILE)
+    prof.sim.duration_s = duration
+    prof.logging.directory = str(tmp_path)
+    for sec, values in sections.items():
+        for k, v in values.items():
+            setattr(getattr(prof, sec), k, v)
+    return prof
+
+
+def sim_driver(prof) -> RecordingMock:
+    cfg = prof.driver.model_copy(deep=True)
+    cfg.mock.realtime = False
+    return RecordingMock(cfg)
+
+
+def run_sim(prof, *, driver=None, logger=None, extra=None, virtual=True):
+    """Run the daemon on the sim profile; ``extra(loop, daemon)`` may schedule fault injections."""
+
+    async def main():
+        d = Daemon(prof, profile_text=SIM_PROFILE.read_text(), driver=driver, logger=logger,
+                   install_signals=not virtual, virtual_clock=virtual)
+        if extra is not None:
+            asyncio.get_running_loop().create_task(extra(asyncio.get_running_loop(), d))
+        return await d.run(), d
+
+    return clock.run(main(), virtual=virtual)

@@ -1,0 +1,182 @@
+"""Failure paths: the wheels stop on every one of them."""
+
+import asyncio
+import errno
+import math
+import os
+import signal
+import threading
+import time
+
+from daemon_helpers import RecordingMock, run_sim, sim_driver, sim_profile
+
+from rpfd.daemon import clock
+from rpfd.daemon.config import LoggingConfig
+from rpfd.daemon.pipeline import EXIT_DRIVER, Daemon
+from rpfd.mcaplog import LogReader, McapLogger
+from rpfd.sim.scenario import PersonSpec, ScenarioConfig, generate
+from rpfd.sources.base import Frame, FrameSource
+
+
+class StallingSource(FrameSource):
+    """Perception-level frames of a person walking away at 2..4 m, at 30 Hz; stalls (blocks) after `stall_after` s."""
+
+    finite = False
+
+    def __init__(self, stall_after: float):
+        super().__init__()
+        cfg = ScenarioConfig(duration=6.0, fps=30.0, people=[PersonSpec(role="target", waypoints=[(2.5, 0.0), (6.0, 0.0)],
+                                                                             speed=0.6, jitter=0.0)])
+        self.seq = generate(cfg, seed=3)
+        self.stall_after = stall_after
+        self.closed = threading.Event()
+        self.stalled_at: float | None = None
+        self.k = 0
+        self.t0 = None
+
+    def open(self):
+        self.t0 = time.monotonic()
+
+    def read(self):
+        if self.k / 30.0 >= self.stall_after:
+            if self.stalled_at is None:
+                self.stalled_at = time.monotonic()
+            self.closed.wait(10.0)  # a camera that stopped delivering
+            return None
+        time.sleep(max(0.0, self.t0 + self.k / 30.0 - time.monotonic()))
+        fo = self.seq.frames[self.k]
+        f = Frame(index=self.k, media_t=self.k / 30.0, observations=fo)
+        self.k += 1
+        return f
+
+    def close(self):
+        self.closed.set()
+
+
+def test_camera_stall_stops_the_wheels(tmp_path):
+    prof = sim_profile(tmp_path)
+    prof.source.kind = "webcam"  # any real-time camera source; the frames come from StallingSource
+    prof.daemon.duration_s = 2.5
+    prof.logging.enabled = False
+    cfg = prof.driver.model_copy(deep=True)
+    cfg.mock.realtime = True
+    drv = RecordingMock(cfg)
+    src = StallingSource(stall_after=1.2)
+    d = Daemon(prof, driver=drv, source=src, install_signals=False)
+    res = clock.run(d.run())
+    assert res.exit_code == 0 and res.reason == "duration reached"
+    moving = [c for c in drv.calls if c[1] == "command" and (abs(c[2][0]) > 1e-3 or abs(c[2][2]) > 1e-3)]
+    assert moving, "the robot should have driven while it saw the person"
+    timeout = prof.safety.perception_timeout_s
+    late = [c for c in drv.calls if c[0] > src.stalled_at + timeout + 0.1]
+    assert late and all(c[1] == "stop" for c in late)  # stale perception: only stops after the stall
+    assert d.stages.safety.counters.get("stale perception", 0) > 0
+
+
+def test_driver_exception_exits_nonzero_with_wheels_stopped(tmp_path):
+    prof = sim_profile(tmp_path, duration=10.0)
+    drv = sim_driver(prof)
+    fault = {}
+
+    async def inject(loop, d):
+        await asyncio.sleep(5.0)
+        fault["t"] = time.monotonic()
+        drv.fail("CAN bus off")
+
+    res, d = run_sim(prof, driver=drv, extra=inject)
+    assert res.exit_code == EXIT_DRIVER and "driver error" in res.reason
+    after = [c for c in drv.calls if c[0] >= fault["t"]]
+    assert after and after[-1][1] == "stop"
+    assert not [c for c in after if c[1] == "command"]  # nothing but stops once the driver failed
+    assert res.summary["clock_s"] < 6.0  # it did not wait for the end of the run
+    assert LogReader(res.log_files[0]).check().complete
+
+
+def test_driver_exception_recovers_when_configured(tmp_path):
+    prof = sim_profile(tmp_path, duration=10.0, daemon={"on_driver_error": "recover", "driver_retry_s": 0.5})
+    drv = sim_driver(prof)
+
+    async def inject(loop, d):
+        await asyncio.sleep(4.0)
+        drv.fail("CAN bus off")
+        await asyncio.sleep(1.0)
+        drv.fail(None)
+
+    res, d = run_sim(prof, driver=drv, extra=inject)
+    assert res.exit_code == 0, res.reason
+    assert any("driver recovered" in e for _, e in d.health.events)
+    assert res.summary["clock_s"] >= 9.9
+    late_moving = [c for c in drv.calls[-60:] if c[1] == "command" and abs(c[2][0]) + abs(c[2][2]) > 1e-3]
+    assert late_moving  # following again after the recovery
+
+
+def test_disk_full_logging_degrades_driving_continues(tmp_path):
+    prof = sim_profile(tmp_path, duration=12.0)
+    # free space falls below the guard: images go first, then everything; the robot keeps following
+    free = {"mb": 10_000.0}
+    logger = McapLogger(prof.logging, free_bytes=lambda p: free["mb"] * 1e6)
+
+    async def shrink(loop, d):
+        await asyncio.sleep(2.0)
+        free["mb"] = prof.logging.min_free_mb * 0.1
+
+    res, d = run_sim(prof, logger=logger, extra=shrink)
+    assert res.exit_code == 0
+    assert logger.stats.level == "off" and logger.stats.dropped_disk > 0
+    assert res.summary["sim"]["mean_distance_error_m"] < 0.3
+    assert LogReader(res.log_files[0]).check().complete  # closed cleanly when the guard tripped
+
+
+def test_enospc_logging_fails_driving_continues(tmp_path):
+    prof = sim_profile(tmp_path, duration=10.0)
+
+    class Full:
+        def __init__(self, p):
+            self.f, self.n = open(p, "wb"), 0
+
+        def write(self, b):
+            if self.n + len(b) > 150_000:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            self.n += len(b)
+            return self.f.write(b)
+
+        def tell(self):
+            return self.f.tell()
+
+        def flush(self):
+            self.f.flush()
+
+        def close(self):
+            self.f.close()
+
+    prof.logging.chunk_kib = 32
+    logger = McapLogger(prof.logging, open_file=Full, free_bytes=lambda p: 10**12)
+    res, _ = run_sim(prof, logger=logger)
+    assert res.exit_code == 0
+    assert logger.stats.dropped_disk > 0 and "No space" in logger.stats.last_error
+    assert res.summary["sim"]["mean_distance_error_m"] < 0.3
+    info = LogReader(res.log_files[0], allow_truncated=True).check()
+    assert info.messages > 0
+
+
+def test_sigterm_stops_wheels_within_100ms_then_closes_log(tmp_path):
+    prof = sim_profile(tmp_path, duration=30.0, sim={"realtime": True})
+    cfg = prof.driver.model_copy(deep=True)
+    cfg.mock.realtime = False
+    drv = RecordingMock(cfg)
+    sent = {}
+
+    async def kill(loop, d):
+        await asyncio.sleep(2.0)
+        sent["t"] = time.monotonic()
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    res, d = run_sim(prof, driver=drv, extra=kill, virtual=False)
+    assert res.exit_code == 0 and "SIGTERM" in res.reason
+    moving_before = [c for c in drv.calls if c[0] < sent["t"] and c[1] == "command" and abs(c[2][0]) > 1e-3]
+    assert moving_before
+    first_stop = min(c[0] for c in drv.calls if c[1] == "stop" and c[0] >= sent["t"])
+    assert first_stop - sent["t"] < 0.1
+    assert not [c for c in drv.calls if c[1] == "command" and c[0] > first_stop]  # nothing moves after
+    assert LogReader(res.log_files[0]).check().complete
+    assert math.isfinite(res.summary["signal_to_stop_ms"])

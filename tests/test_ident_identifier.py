@@ -1,0 +1,196 @@
+"""State machine and fusion on hand-made tracker output."""
+
+import numpy as np
+import pytest
+
+from rpfd.ident import IdentificationConfig, IdentState, make_identifier
+from rpfd.ident.config import ReidConfig
+from rpfd.ident.selection import overlap_fraction
+from rpfd.types import Pose2D
+
+from test_ident_selection import CAM, frame_for, person
+
+RNG_DIM = 32
+
+
+class Looks:
+    """Appearance vectors of a few people: target, look-alike (cos 0.9), two strangers."""
+
+    def __init__(self, seed=0):
+        self.rng = np.random.default_rng(seed)
+        u = lambda v: v / np.linalg.norm(v)  # noqa: E731
+        self.base = {name: u(self.rng.standard_normal(RNG_DIM)) for name in ("target", "b", "c")}
+        r = self.rng.standard_normal(RNG_DIM)
+        t = self.base["target"]
+        r = u(r - (r @ t) * t)
+        self.base["lookalike"] = 0.9 * t + np.sqrt(0.19) * r
+
+    def __call__(self, name):
+        v = self.base[name] + 0.15 / np.sqrt(RNG_DIM) * self.rng.standard_normal(RNG_DIM)
+        return v / np.linalg.norm(v)
+
+
+def run(ident, t, tracks):
+    return ident.update(frame_for(t, tracks), tracks)
+
+
+def start(ident, looks, frames=10):
+    """Target track 1 at 3 m ahead, stranger track 2 to the side; returns the time after."""
+    for k in range(frames):
+        t = 0.1 * k
+        tracks = [person(1, 3.0, 0.0, looks("target"), index=0), person(2, 3.0, 2.0, looks("b"), index=1)]
+        est = ident.update(frame_for(t, tracks, target=0 if k == 0 else None), tracks)
+    return est, 0.1 * frames
+
+
+def test_training_then_tracking_with_confidence():
+    looks = Looks()
+    ident = make_identifier(None, CAM)
+    states = []
+    for k in range(8):
+        tracks = [person(1, 3.0, 0.0, looks("target"), index=0), person(2, 3.0, 2.0, looks("b"), index=1)]
+        est = ident.update(frame_for(0.1 * k, tracks, target=0 if k == 0 else None), tracks)
+        states.append(est.state)
+        assert est.found and est.track_id == 1 and 0.0 <= est.confidence <= 1.0
+    # The 5th learnt sample (initial_samples) ends the training on that very frame.
+    assert states[:4] == ["training"] * 4 and states[4:] == ["tracking"] * 4
+    assert ident.model.n_pos == 8 and ident.model.n_neg == 8
+    assert est.confidence > 0.75
+    assert ident.scores[2] < 0.2 and ident.scores[1] > 0.75
+
+
+def test_never_learns_when_the_target_box_overlaps_another():
+    looks = Looks()
+    ident = make_identifier(None, CAM)
+    est, t = start(ident, looks)
+    n_pos, n_neg = ident.model.n_pos, ident.model.n_neg
+    for k in range(5):
+        tracks = [person(1, 3.0, 0.0, looks("target"), index=0), person(2, 3.3, 0.1, looks("b"), index=1)]
+        assert overlap_fraction(tracks[0].box, tracks[1].box) > 0.2
+        est = run(ident, t + 0.1 * k, tracks)
+    assert (ident.model.n_pos, ident.model.n_neg) == (n_pos, n_neg)
+    assert est.track_id == 1
+
+
+def test_identity_swap_at_a_crossing_is_undone():
+    """The tracker gives the target's track to a person crossing in front: the output moves back to the target."""
+    looks = Looks()
+    ident = make_identifier(None, CAM)
+    est, t = start(ident, looks)
+    # After the crossing: track 1 now carries stranger b (at the target's old place), the target is on track 2.
+    reports = []
+    for k in range(6):
+        tracks = [person(1, 3.05, 0.1, looks("b"), index=0), person(2, 3.1, -0.3, looks("target"), index=1)]
+        est = run(ident, t + 0.1 * k, tracks)
+        reports.append(est.track_id)
+    assert reports[0] == 2  # swap evidence on one frame: switch at once
+    assert all(r == 2 for r in reports) and est.state == "tracking"
+    assert any(e.kind == "switch" for e in ident.events)
+
+
+def test_crossing_person_does_not_steal_the_target():
+    looks = Looks()
+    ident = make_identifier(None, CAM)
+    est, t = start(ident, looks)
+    # A stranger walks right past the target: boxes overlap, the tracker keeps ids; target kept throughout.
+    for k in range(20):
+        y = 1.5 - 0.15 * k
+        tracks = [person(1, 3.0, 0.0, looks("target"), index=0), person(3, 2.0, y, looks("c"), index=1)]
+        est = run(ident, t + 0.1 * k, tracks)
+        assert est.track_id == 1
+
+
+def test_reidentification_after_the_track_dies():
+    looks = Looks()
+    ident = make_identifier(None, CAM)
+    est, t = start(ident, looks)
+    # Full occlusion: track 1 ends; stranger 2 remains.
+    for k in range(10):
+        est = run(ident, t, [person(2, 3.0, 2.0, looks("b"), index=0)])
+        t += 0.1
+        assert not est.found
+    assert est.state == "lost" and est.track_id is None
+    # The target reappears on a new track where it was predicted to be: accepted after accept_frames_gated.
+    states = []
+    for k in range(3):
+        tracks = [person(2, 3.0, 2.0, looks("b"), index=0), person(5, 3.0, 0.1, looks("target"), index=1)]
+        est = run(ident, t, tracks)
+        t += 0.1
+        states.append((est.state, est.track_id))
+    assert states == [("re-identifying", None), ("tracking", 5), ("tracking", 5)]
+
+
+@pytest.mark.parametrize("strong, need", [(1.0, 5), (0.8, 3)])
+def test_far_candidate_needs_more_frames(strong, need):
+    looks = Looks()
+    ident = make_identifier(IdentificationConfig(reid=ReidConfig(strong_above=strong)), CAM)
+    est, t = start(ident, looks)
+    run(ident, t, [])
+    t += 3.5  # long gone: the gate has grown to its cap (0.8 + 0.6 * 3 = 2.6 m)
+    ids = []
+    for k in range(6):
+        est = run(ident, t + 0.1 * k, [person(6, 3.0, -3.5, looks("target"), index=0)])
+        ids.append(est.track_id)
+    # accept_frames = 5, or accept_frames_strong = 3 when above strong_above (the target scores ~0.9)
+    assert ids == [None] * (need - 1) + [6] * (7 - need)
+
+
+def test_strangers_and_lookalike_are_never_accepted():
+    looks = Looks()
+    ident = make_identifier(None, CAM)
+    # Learn with the look-alike in view as a negative.
+    for k in range(40):
+        tracks = [person(1, 3.0, 0.0, looks("target"), index=0), person(2, 3.0, 2.0, looks("lookalike"), index=1),
+                  person(3, 4.0, -2.0, looks("b"), index=2)]
+        ident.update(frame_for(0.1 * k, tracks, target=0 if k == 0 else None), tracks)
+    t = 4.0
+    for k in range(100):  # target gone for 10 s; the others walk where it was
+        tracks = [person(2, 3.0, 0.1, looks("lookalike"), index=0), person(3, 3.5, -0.2, looks("b"), index=1),
+                  person(4, 2.5, 0.0, looks("c"), index=2)]
+        est = run(ident, t + 0.1 * k, tracks)
+        assert not est.found, (k, ident.scores)
+    assert est.state in ("lost", "re-identifying")
+
+
+def test_wrong_reidentification_is_undone_when_the_target_returns():
+    looks = Looks()
+    # A permissive setting that accepts the look-alike (never seen before) as the target.
+    cfg = IdentificationConfig(reid=ReidConfig(accept_above=0.3))
+    ident = make_identifier(cfg, CAM)
+    est, t = start(ident, looks)
+    run(ident, t, [])
+    t += 0.1
+    for k in range(10):
+        est = run(ident, t, [person(7, 3.0, 0.0, looks("lookalike"), index=0)])
+        t += 0.1
+    assert est.track_id == 7  # the wrong person
+    ids = []
+    for k in range(10):
+        tracks = [person(7, 3.0, 0.0, looks("lookalike"), index=0), person(8, 3.5, 1.5, looks("target"), index=1)]
+        est = run(ident, t, tracks)
+        t += 0.1
+        ids.append(est.track_id)
+    assert ids[-1] == 8 and ids.index(8) <= 5
+
+
+def test_coasting_target_reports_prediction_and_base_link():
+    looks = Looks()
+    ident = make_identifier(None, CAM)
+    est, t = start(ident, looks)
+    tr = person(1, 3.0, 0.0, None, observed=False)
+    est = ident.update(frame_for(t, [], odom=Pose2D(1.0, 0.0, 0.0)), [tr])
+    assert est.found and est.track_id == 1 and est.state == "tracking"
+    assert est.x == pytest.approx(2.0) and est.y == pytest.approx(0.0)
+    assert est.confidence > 0.35
+
+
+def test_lost_during_training_uses_motion_only():
+    looks = Looks()
+    ident = make_identifier(None, CAM)
+    tracks = [person(1, 3.0, 0.0, looks("target"), index=0)]
+    ident.update(frame_for(0.0, tracks, target=0), tracks)
+    est = run(ident, 0.1, [])
+    assert est.state == "lost"
+    got = [run(ident, 0.2 + 0.1 * k, [person(4, 3.1, 0.0, looks("target"), index=0)]).track_id for k in range(6)]
+    assert got[:4] == [None] * 4 and got[4] == 4
+    assert ident.state in (IdentState.TRAINING, IdentState.TRACKING)

@@ -1,0 +1,300 @@
+"""SafetyMonitor: every stop condition zeroes the wheels; commands never exceed the limits."""
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import uuid
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from drivers.config import DriverConfig
+from drivers.dingo import DingoDriver
+from drivers.dingo.emulator import PumaEmulator
+from drivers.mock import MockDriver
+from rpfd.control.config import SafetyConfig
+from rpfd.control.safety import SafetyMonitor, stop_and_close
+from rpfd.types import Twist
+
+DT = 0.02
+
+
+def mock(model="dingo-d"):
+    d = MockDriver(DriverConfig(name="mock", model=model, mock={"realtime": False, "wheel_tau_s": 0.0}))
+    d.connect()
+    return d
+
+
+def drive(mon, drv, t0, seconds, cmd=Twist(0.5, 0, 0.5), fresh_perception=True):
+    """Daemon-like loop: perception and controller fresh each tick; returns the last decision."""
+    d = None
+    for k in range(int(round(seconds / DT))):
+        t = t0 + k * DT
+        if fresh_perception:
+            mon.perception_update(t)
+        d = mon.tick(drv, t, cmd, t)
+        drv.advance(DT)
+    return d
+
+
+def moving(drv):
+    return bool(np.any(np.abs(drv.wheel_speeds()) > 1e-9))
+
+
+def test_passes_and_ramps_within_limits():
+    mon, drv = SafetyMonitor(SafetyConfig()), mock()
+    d = drive(mon, drv, 0.0, 2.0)
+    assert not d.stop and d.twist.vx == pytest.approx(0.5) and d.twist.wz == pytest.approx(0.5)
+    assert moving(drv)
+
+
+def test_stale_perception_stops():
+    mon, drv = SafetyMonitor(SafetyConfig(perception_timeout_s=0.25)), mock()
+    drive(mon, drv, 0.0, 1.0)
+    mon.perception_update(1.0)
+    d = None
+    for k in range(20):
+        t = 1.0 + k * DT
+        d = mon.tick(drv, t, Twist(0.5, 0, 0), t)
+        drv.advance(DT)
+        if t - 1.0 <= 0.25:
+            assert not d.stop
+    assert d.stop and "stale perception" in d.reasons[0] and d.twist == Twist()
+    drv.advance(0.01)
+    assert not moving(drv)
+
+
+def test_nothing_moves_without_perception_ever():
+    mon, drv = SafetyMonitor(SafetyConfig()), mock()
+    d = drive(mon, drv, 0.0, 0.5, fresh_perception=False)
+    assert d.stop and any("no estimate yet" in r for r in d.reasons) and not moving(drv)
+
+
+def test_command_timeout_stops():
+    mon, drv = SafetyMonitor(SafetyConfig(command_timeout_s=0.5)), mock()
+    drive(mon, drv, 0.0, 1.0)
+    mon.perception_update(1.6)
+    d = mon.tick(drv, 1.6, Twist(0.5, 0, 0), 1.0)  # the controller's command is 0.6 s old
+    assert d.stop and "command timeout" in d.reasons[0]
+    drv.advance(0.01)
+    assert not moving(drv)
+    d = mon.tick(drv, 1.62, None, None)
+    assert d.stop and "no command" in d.reasons[0]
+
+
+def test_software_estop_and_release_ramps_from_zero():
+    cfg = SafetyConfig()
+    mon, drv = SafetyMonitor(cfg), mock()
+    drive(mon, drv, 0.0, 1.0)
+    mon.set_estop(True)
+    d = drive(mon, drv, 1.0, 0.2)
+    assert d.stop and d.reasons == ["software e-stop"] and not moving(drv)
+    mon.set_estop(False)
+    mon.perception_update(1.2)
+    d = mon.tick(drv, 1.2, Twist(1.0, 0, 0), 1.2)
+    assert not d.stop and d.twist.vx <= cfg.max_linear_accel_mps2 * 0.1 + 1e-12  # ramps up from zero
+
+
+def test_hardware_estop_mock_and_dingo():
+    mon, drv = SafetyMonitor(SafetyConfig()), mock()
+    drive(mon, drv, 0.0, 0.5)
+    drv.set_estop(True)
+    d = drive(mon, drv, 0.5, 0.1)
+    assert d.stop and any("hardware e-stop" in r for r in d.reasons) and not moving(drv)
+
+
+@pytest.mark.timeout(60)
+def test_hardware_estop_on_the_bus_and_not_before_configured():
+    ch = f"rpfd-safety-{uuid.uuid4().hex[:8]}"
+    with PumaEmulator(ch, (2, 3)) as emu:
+        drv = DingoDriver(DriverConfig(name="dingo", can={"interface": "virtual", "channel": ch},
+                                       status_poll_s=0.05, status_timeout_s=0.3))
+        mon = SafetyMonitor(SafetyConfig())
+        try:
+            # before connect: the status says not connected / not configured -> stop, nothing sent
+            mon.perception_update(0.0)
+            d = mon.tick(drv, 0.0, Twist(0.5, 0, 0), 0.0)
+            assert d.stop and "motors not configured" in d.reasons and not emu.log
+            drv.connect()
+            t0 = time.monotonic()
+            for _ in range(25):
+                t = time.monotonic()
+                mon.perception_update(t)
+                d = mon.tick(drv, t, Twist(0.5, 0, 0), t)
+                time.sleep(DT)
+            assert not d.stop and emu.setpoints_rpm()[2] > 0
+            emu.set_estop(True)
+            deadline = t0 + 10
+            while time.monotonic() < deadline:
+                t = time.monotonic()
+                mon.perception_update(t)
+                d = mon.tick(drv, t, Twist(0.5, 0, 0), t)
+                if d.stop:
+                    break
+                time.sleep(DT)
+            assert d.stop and any("hardware e-stop" in r for r in d.reasons)
+            end = time.monotonic() + 2.0  # the zero frames are on their way to the emulator
+            while time.monotonic() < end and any(v != 0.0 for v in emu.setpoints_rpm().values()):
+                time.sleep(0.005)
+            assert all(v == 0.0 for v in emu.setpoints_rpm().values())
+        finally:
+            stop_and_close(drv)
+
+
+def test_driver_error_stops():
+    mon, drv = SafetyMonitor(SafetyConfig()), mock()
+    drive(mon, drv, 0.0, 0.5)
+    drv.inject_fault(2, wheel=1)  # temperature fault on one wheel: a driver error
+    d = drive(mon, drv, 0.5, 0.1)
+    assert d.stop and any("temperature" in r for r in d.reasons) and not moving(drv)
+    drv.inject_fault(0)
+    drv.fail("CAN bus off")  # the driver reports an error, and command() raises
+    d = drive(mon, drv, 0.6, 0.1)
+    assert d.stop and any("CAN bus off" in r for r in d.reasons) and not moving(drv)
+
+
+def test_command_raising_turns_into_stop():
+    class Flaky(MockDriver):
+        def command(self, twist):
+            raise RuntimeError("write failed")
+
+    drv = Flaky(DriverConfig(name="mock", mock={"realtime": False}))
+    drv.connect()
+    stops = []
+    drv.stop = lambda: stops.append(1)
+    mon = SafetyMonitor(SafetyConfig())
+    mon.perception_update(0.0)
+    d = mon.tick(drv, 0.0, Twist(0.1, 0, 0), 0.0)
+    assert d.stop and "command failed: write failed" in d.reasons[0] and stops
+
+
+def test_status_raising_is_a_driver_error():
+    class Broken(MockDriver):
+        def status(self):
+            raise OSError("gone")
+
+    drv = Broken(DriverConfig(name="mock", mock={"realtime": False}))
+    drv.connect()
+    mon = SafetyMonitor(SafetyConfig())
+    mon.perception_update(0.0)
+    d = mon.tick(drv, 0.0, Twist(0.1, 0, 0), 0.0)
+    assert d.stop and "driver error: no status" in d.reasons
+
+
+def test_shutdown_is_latched():
+    mon, drv = SafetyMonitor(SafetyConfig()), mock()
+    drive(mon, drv, 0.0, 0.5)
+    mon.shutdown()
+    d = drive(mon, drv, 0.5, 0.5)
+    assert d.stop and "shutdown" in d.reasons and not moving(drv)
+
+
+def test_non_finite_command_stops():
+    mon, drv = SafetyMonitor(SafetyConfig()), mock()
+    drive(mon, drv, 0.0, 0.5)
+    mon.perception_update(0.5)
+    d = mon.tick(drv, 0.5, Twist(math.nan, 0, 0), 0.5)
+    assert d.stop and "non-finite" in d.reasons[0]
+
+
+twists = st.builds(Twist, st.floats(-50, 50), st.floats(-50, 50), st.floats(-50, 50))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(twists, min_size=1, max_size=40), st.sampled_from(["diff", "holonomic"]))
+def test_limits_never_exceeded(cmds, base):
+    cfg = SafetyConfig()
+    mon = SafetyMonitor(cfg, base)
+    prev = Twist()
+    for k, c in enumerate(cmds):
+        t = k * DT
+        mon.perception_update(t)
+        d = mon.decide(t, c, t, _ok_status())
+        q = d.twist
+        assert math.hypot(q.vx, q.vy) <= cfg.max_linear_mps
+        assert abs(q.wz) <= cfg.max_angular_rads
+        dt = DT if k else 0.1
+        assert math.hypot(q.vx - prev.vx, q.vy - prev.vy) <= cfg.max_linear_accel_mps2 * dt + 1e-9
+        assert abs(q.wz - prev.wz) <= cfg.max_angular_accel_rads2 * dt + 1e-9
+        if base == "diff":
+            assert q.vy == 0.0
+        prev = q
+
+
+def test_commands_above_limits_never_reach_the_wheels():
+    cfg = SafetyConfig()
+    mon, drv = SafetyMonitor(cfg), mock("dingo-o")
+    drv.keep_sent = True
+    drive(mon, drv, 0.0, 3.0, cmd=Twist(5.0, 5.0, 10.0))
+    kin = drv.kin
+    for _, wheels in drv.sent:
+        q = kin.body_twist(wheels)
+        assert math.hypot(q.vx, q.vy) <= cfg.max_linear_mps + 1e-9 and abs(q.wz) <= cfg.max_angular_rads + 1e-9
+
+
+def _ok_status():
+    from drivers.base import DriverStatus
+
+    return DriverStatus(t=0.0, connected=True, configured=True)
+
+
+def test_stop_and_close_from_any_state():
+    for prep in ("fresh", "connected", "closed", "failing"):
+        drv = MockDriver(DriverConfig(name="mock", mock={"realtime": False}))
+        if prep in ("connected", "failing"):
+            drv.connect()
+        if prep == "closed":
+            drv.close()
+        if prep == "failing":
+            drv.stop = lambda: (_ for _ in ()).throw(RuntimeError("stop broke"))
+        stop_and_close(drv)  # never raises
+        assert not drv.status().connected
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_signal_path_stops_the_wheels(tmp_path, sig):
+    """A process driving the emulated Dingo gets SIGTERM/SIGINT: its handler stops then closes the driver."""
+    script = tmp_path / "drive.py"
+    script.write_text(textwrap.dedent(f"""
+        import signal, sys, time
+        from drivers.config import DriverConfig
+        from drivers.dingo import DingoDriver
+        from drivers.dingo.emulator import PumaEmulator
+        from rpfd.control.safety import stop_and_close
+        from rpfd.types import Twist
+        emu = PumaEmulator("sig-{uuid.uuid4().hex[:6]}", (2, 3)).start()
+        drv = DingoDriver(DriverConfig(name="dingo", can={{"interface": "virtual", "channel": emu.channel}}))
+        drv.connect()
+        def handler(signum, frame):
+            stop_and_close(drv)
+            time.sleep(0.1)
+            sp = emu.setpoints_rpm()
+            print("STOPPED", sp[2], sp[3], drv.status().connected, flush=True)
+            emu.close()
+            sys.exit(0)
+        signal.signal(signal.SIGTERM, handler)
+        signal.signal(signal.SIGINT, handler)
+        print("DRIVING", flush=True)
+        while True:
+            drv.command(Twist(0.4, 0, 0.3))
+            time.sleep(0.02)
+    """))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    p = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True, env=env)
+    try:
+        assert p.stdout.readline().strip() == "DRIVING"
+        time.sleep(0.3)
+        p.send_signal(sig)
+        out, _ = p.communicate(timeout=20)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0
+    assert out.strip() == "STOPPED 0.0 0.0 False"

@@ -1,0 +1,129 @@
+"""Association (eq. 6-7): optimal assignment, identities through crossings, no duplicates, border cuts."""
+
+import math
+
+import numpy as np
+
+from rpfd.geometry import CameraModel
+from rpfd.tracking import make_tracker
+from rpfd.tracking.association import assign, iou, mahalanobis_costs
+from rpfd.tracking.synthetic import render_person
+from rpfd.types import Detection, FrameObservations
+
+DINGO = CameraModel(640, 480, 380, 380, 320, 240, (0, 0, 0.19), 0, -17.5, 0)
+CHEST = CameraModel(640, 480, 380, 380, 320, 240, (0, 0, 1.0), 0, 0.0, 0)
+
+
+def test_assignment_is_optimal_not_greedy():
+    cost = np.array([[1.0, 2.0], [2.0, 100.0]])
+    pairs = assign(cost, np.ones((2, 2), bool))
+    assert sorted(pairs) == [(0, 1), (1, 0)]  # total 4, greedy would take 1 + 100
+    feas = np.array([[True, False], [False, False]])
+    assert assign(cost, feas) == [(0, 0)]
+
+
+def test_costs_use_only_the_components_a_detection_has():
+    mean = np.array([[100.0, 200.0, 400.0, 0, 0, 0, 0]])
+    cov = np.eye(7)[None] * 4.0
+    z = np.array([[0.0, 201.0, 0.0, 0, 0, 0, 0], [90.0, 210.0, 0.0, 0, 0, 0, 0]])
+    r = np.ones((2, 7)) * 4.0
+    mask = np.zeros((2, 7), bool)
+    mask[0, 1] = True  # left edge cut by the border: right edge only
+    mask[1, :2] = True
+    gate = lambda k: {1: 10.8, 2: 13.8}[k]
+    cost, d2, feas = mahalanobis_costs(mean, cov, z, r, mask, gate)
+    assert d2[0, 0] == np.float64(1.0 / 8.0)
+    assert feas[0, 0] and not feas[0, 1]  # (10^2 + 10^2) / 8 = 25 > 13.8
+
+
+def run(cam, people_fn, n, seed=0, dt=0.1, dup=False):
+    rng = np.random.default_rng(seed)
+    trk = make_tracker("visible-joint", cam)
+    hist = []
+    for k in range(n):
+        dets, truth = [], []
+        for pid, (x, y) in enumerate(people_fn(k * dt)):
+            d = render_person(cam, x, y, rng=rng, kp_sigma=2.0, box_sigma=2.0)
+            if d is not None:
+                dets.append(d)
+                truth.append((pid, x, y))
+                if dup:
+                    d2 = render_person(cam, x, y, rng=rng, kp_sigma=2.0, box_sigma=4.0)
+                    if d2 is not None:
+                        dets.append(d2)
+                        truth.append((pid, x, y))
+        order = rng.permutation(len(dets))
+        dets = [dets[i] for i in order]
+        truth = [truth[i] for i in order]
+        tracks = trk.update(FrameObservations(t=k * dt, detections=dets, image_size=(640, 480)))
+        hist.append((tracks, truth))
+    return trk, hist
+
+
+def identity_map(hist):
+    """person id -> set of track ids ever associated with them (after birth)."""
+    seen: dict[int, set] = {}
+    for tracks, truth in hist:
+        for t in tracks:
+            if t.detection_index is not None and t.confirmed:
+                seen.setdefault(truth[t.detection_index][0], set()).add(t.track_id)
+    return seen
+
+
+def test_crossing_people_keep_their_identities():
+    # Two people at different ranges cross in front of the robot in opposite directions.
+    def people(t):
+        return [(2.5, 1.6 - 0.8 * t), (4.0, -1.8 + 0.8 * t)]
+
+    _, hist = run(DINGO, people, 45)
+    ids = identity_map(hist)
+    assert len(ids[0]) == 1 and len(ids[1]) == 1
+    assert ids[0] != ids[1]
+
+
+def test_people_crossing_at_the_same_range_keep_identities():
+    def people(t):
+        return [(3.0, 1.2 - 0.6 * t), (3.4, -1.2 + 0.6 * t)]
+
+    _, hist = run(DINGO, people, 40)
+    ids = identity_map(hist)
+    assert len(ids[0]) == 1 and len(ids[1]) == 1 and ids[0] != ids[1]
+
+
+def test_no_duplicate_tracks_from_duplicate_detections():
+    trk, hist = run(DINGO, lambda t: [(3.0, 0.2 + 0.3 * t)], 30, dup=True)
+    assert max(len(tr) for tr, _ in hist[5:]) == 1
+    assert len({t.track_id for tr, _ in hist for t in tr}) <= 2  # a short-lived tentative one at most
+
+
+def test_person_cut_by_the_image_border_still_associates():
+    # Walks sideways out of the left edge of the image (bearing > 40 deg) and back.
+    def people(t):
+        y = 0.5 + 1.4 * math.sin(0.5 * t)
+        return [(2.0, y)]
+
+    _, hist = run(DINGO, people, 60)
+    cut = 0
+    ids = set()
+    for tracks, truth in hist:
+        for t in tracks:
+            if t.detection_index is not None:
+                ids.add(t.track_id)
+                if t.box[0] <= 3.0:
+                    cut += 1
+    assert cut >= 5  # the test really has border-cut views
+    assert len(ids) == 1
+
+
+def test_chest_camera_close_person_keeps_one_track():
+    # Close to a chest-height camera: hips at the camera's height, feet out of view.
+    _, hist = run(CHEST, lambda t: [(1.2 - 0.02 * t * 10, 0.1)], 35)
+    ids = {t.track_id for tr, _ in hist for t in tr}
+    assert len(ids) == 1
+    tracks, truth = hist[-1]
+    assert math.hypot(tracks[0].x - truth[0][1], tracks[0].y - truth[0][2]) < 0.15
+
+
+def test_iou():
+    assert iou(np.array([0, 0, 10, 10.0]), np.array([5, 0, 15, 10.0])) == 50 / 150
+    assert iou(np.array([0, 0, 1, 1.0]), np.array([2, 2, 3, 3.0])) == 0.0

@@ -1,0 +1,108 @@
+"""Per-person prior model M_J (eq. 2): multi-frame robust bounded fit with a weak anthropometric prior."""
+
+import numpy as np
+import pytest
+
+from rpfd.geometry import CameraModel
+from rpfd.tracking.config import PriorConfig, TrackerConfig
+from rpfd.tracking.joints import CueNoise, extract
+from rpfd.tracking.measurement import CameraProjector
+from rpfd.tracking.prior import PersonPrior, fit_prior
+from rpfd.tracking.synthetic import RATIOS, render_person
+from rpfd.types import KP
+
+CAM = CameraModel(640, 480, 380, 380, 320, 240, (0, 0, 0.19), 0, -17.5, 0)
+CFG = TrackerConfig()
+
+
+def observations(stature, width, n, seed, kp_sigma=1.5, outliers=0.0, ranges=(0.8, 4.0)):
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        x, y = rng.uniform(*ranges), rng.uniform(-0.6, 0.6)
+        d = render_person(CAM, x, y, stature, width, rng=rng, kp_sigma=kp_sigma, box_sigma=1.0)
+        if d is None:
+            continue
+        if outliers and rng.random() < outliers:
+            j = KP[str(rng.choice(["left_knee", "left_hip", "left_shoulder", "left_ankle"]))]
+            d.keypoints[j, :2] += rng.normal(0, 50, 2)
+            d.keypoints[j + 1, :2] = d.keypoints[j, :2]
+        o = extract(d, (640, 480), CFG.joints)
+        if o.anchored:
+            out.append(o)
+    return out
+
+
+def fit(obs, cfg=None):
+    cfg = cfg or CFG.prior
+    return fit_prior(obs, CameraProjector(CAM), cfg, CueNoise.from_config(CFG.joints),
+                     PersonPrior.default(cfg), CFG.joints.width_ref_height_frac)
+
+
+def true_heights(stature):
+    return np.array([RATIOS["shoulder"], RATIOS["hip"], RATIOS["knee"], RATIOS["ankle"]]) * stature
+
+
+def test_default_prior_is_anthropometric():
+    p = PersonPrior.default(PriorConfig())
+    assert p.heights == pytest.approx(np.array([0.82, 0.53, 0.285, 0.04]) * 1.70)
+    assert not p.fitted and np.all(p.height_std > 0)
+
+
+@pytest.mark.parametrize("stature", [1.58, 1.90])
+def test_recovers_known_heights_from_noisy_frames(stature):
+    # 0.8..4 m: close views (legs only, steep sole ray) fix the scale, far full views the head.
+    # With a 0.19 m camera the sole ray is the only scale anchor and it is shallow, so the
+    # population stature prior (1.70 +- 0.10 m) is not negligible: use a wide one here to
+    # test that the data alone recover the model; the default's pull is tested below.
+    cfg = PriorConfig(stature_sigma_m=0.3, window=40, fit_frames=30)
+    f = fit(observations(stature, 0.5, 15, seed=1), cfg)
+    assert f is not None and f.success
+    assert f.prior.stature == pytest.approx(stature, abs=0.04)
+    np.testing.assert_allclose(f.prior.heights, true_heights(stature), atol=0.04)
+    assert f.prior.width == pytest.approx(0.5, abs=0.06)
+    assert f.prior.fitted and f.prior.n_frames == 15
+    # The reported std is honest: the error lies within 3 std.
+    assert np.all(np.abs(f.prior.heights - true_heights(stature)) < 3 * f.prior.height_std)
+
+
+def test_default_prior_pull_fades_with_more_frames():
+    obs = observations(1.90, 0.5, 40, seed=5)
+    cfg = PriorConfig(window=40, fit_frames=40)
+    few = abs(fit(obs[:5], cfg).prior.stature - 1.90)
+    many = abs(fit(obs, cfg).prior.stature - 1.90)
+    assert many < few
+
+
+def test_robust_to_outlier_joints():
+    obs = observations(1.80, 0.5, 15, seed=2, outliers=0.3)
+    robust = fit(obs)
+    linear = fit(obs, PriorConfig(loss="linear"))
+    err_r = np.abs(robust.prior.heights - true_heights(1.80)).max()
+    err_l = np.abs(linear.prior.heights - true_heights(1.80)).max()
+    assert err_r < 0.05
+    assert err_r < err_l
+
+
+def test_bounded_heights():
+    # Every frame claims the head top 120 px higher than it is: no real stature explains it.
+    obs = observations(1.75, 0.5, 10, seed=3)
+    for o in obs:
+        o.uv[5, 1] -= 120.0
+        o.uv[0, 1] -= 80.0
+    cfg = PriorConfig()
+    f = fit(obs, cfg)
+    lo, hi = cfg.stature_bounds_m
+    assert lo <= f.prior.stature <= hi
+    from rpfd.tracking.prior import _bounds
+
+    blo, bhi = _bounds(cfg, 0)
+    assert np.all(f.prior.heights <= bhi[1:5] + 1e-9) and np.all(f.prior.heights >= blo[1:5] - 1e-9)
+    assert f.prior.heights[0] < 1.2 * 0.82 * hi
+
+
+def test_many_frames_beat_one_frame():
+    obs = observations(1.70, 0.5, 15, seed=4, kp_sigma=3.0)
+    many = np.abs(fit(obs).prior.heights - true_heights(1.70)).max()
+    singles = [np.abs(fit([o]).prior.heights - true_heights(1.70)).max() for o in obs[:8]]
+    assert many < np.median(singles)

@@ -1,0 +1,172 @@
+"""UKF per person (paper III-C): convergence, SPD covariance, per-cue gate, variable length, ego-motion."""
+
+import math
+
+import numpy as np
+import pytest
+from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+from rpfd.geometry import CameraModel
+from rpfd.tracking import make_tracker, track_in_base
+from rpfd.tracking.synthetic import render_person
+from rpfd.tracking.ukf import GatedUKF, batch_sigma_points, make_F, make_Q
+from rpfd.types import FrameObservations, Pose2D
+
+DINGO = CameraModel(640, 480, 380, 380, 320, 240, (0, 0, 0.19), 0, -17.5, 0)
+
+
+def frames_static(cam, xy_world, n, seed, poses=None, dt=0.1, drop=(), **kw):
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        pose = poses[k] if poses is not None else None
+        bx, by = (pose.to_base(*xy_world) if pose is not None else xy_world)
+        d = render_person(cam, bx, by, rng=rng, kp_sigma=kw.get("kp_sigma", 2.0), box_sigma=kw.get("box_sigma", 2.0),
+                          drop=drop)
+        out.append(FrameObservations(t=k * dt, detections=[d] if d is not None else [], odom=pose, image_size=(640, 480)))
+    return out
+
+
+def test_predict_matches_filterpy_ukf_and_q_is_symmetric():
+    pts = MerweScaledSigmaPoints(4, alpha=0.5, beta=2.0, kappa=0.0)
+    dt = 0.1
+    Q = make_Q(dt, 1.0)
+    np.testing.assert_allclose(Q, Q.T)
+    assert np.all(np.linalg.eigvalsh(Q) >= -1e-15)
+    x0 = np.array([2.0, 0.5, 0.3, -0.2])
+    P0 = np.diag([0.1, 0.2, 0.3, 0.4]) + 0.01
+    ref = UnscentedKalmanFilter(4, 2, dt, hx=lambda s: s[:2], fx=lambda s, dt: make_F(dt) @ s, points=pts)
+    ref.x, ref.P, ref.Q = x0.copy(), P0.copy(), Q
+    ref.predict()
+    ours = GatedUKF(x0, P0, pts)
+    ours.predict_linear(make_F(dt), Q)
+    np.testing.assert_allclose(ours.x, ref.x, atol=1e-12)
+    np.testing.assert_allclose(ours.P, ref.P, atol=1e-12)
+
+
+def test_batched_sigma_points_match_filterpy():
+    pts = MerweScaledSigmaPoints(4, alpha=0.5, beta=2.0, kappa=0.0)
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(3, 4))
+    A = rng.normal(size=(3, 4, 4))
+    P = A @ A.transpose(0, 2, 1) + 0.1 * np.eye(4)
+    S = batch_sigma_points(X, P, pts)
+    for t in range(3):
+        np.testing.assert_allclose(S[t], pts.sigma_points(X[t], P[t]), atol=1e-12)
+
+
+def test_converges_on_a_static_person():
+    trk = make_tracker("visible-joint", DINGO)
+    errs, stds = [], []
+    for f in frames_static(DINGO, (3.0, 0.4), 60, seed=1):
+        tracks = trk.update(f)
+        assert len(tracks) == 1
+        t = tracks[0]
+        errs.append(math.hypot(t.x - 3.0, t.y - 0.4))
+        stds.append(math.sqrt(np.trace(t.cov)))
+    assert np.mean(errs[-20:]) < 0.06
+    assert stds[-1] < stds[0]
+    assert abs(tracks[0].vx) < 0.2 and abs(tracks[0].vy) < 0.2
+
+
+def test_covariance_stays_symmetric_positive_definite():
+    rng = np.random.default_rng(7)
+    pts = MerweScaledSigmaPoints(4, alpha=0.5, beta=2.0, kappa=0.0)
+    f = GatedUKF(np.array([3.0, 0.0, 0.0, 0.0]), np.diag([0.5, 0.5, 1.0, 1.0]), pts)
+    for _ in range(300):
+        dt = rng.uniform(0.0, 0.5)
+        f.predict_linear(make_F(dt), make_Q(dt, 1.0))
+        sig = f.sigma_points()
+        k = int(rng.integers(1, 5))
+        H = rng.normal(size=(2 * k, 4)) * rng.uniform(1, 300)
+        zsig = sig @ H.T
+        z = H @ f.x + rng.normal(0, 3, 2 * k) * (50 if rng.random() < 0.1 else 1)
+        f.update(z, sig, zsig, np.eye(2 * k) * rng.uniform(0.5, 30), k, 13.8, 10.8)
+        np.testing.assert_allclose(f.P, f.P.T, atol=1e-12)
+        assert np.linalg.eigvalsh(f.P).min() > 0
+
+
+def test_gate_rejects_the_outlier_cue_and_fuses_the_rest():
+    pts = MerweScaledSigmaPoints(4, alpha=0.5, beta=2.0, kappa=0.0)
+    x0, P0 = np.array([3.0, 0.0, 0.0, 0.0]), np.diag([0.05, 0.05, 0.1, 0.1])
+    H = np.array([[100.0, 0, 0, 0], [0, 100.0, 0, 0], [50.0, 0, 0, 0], [0, 50.0, 0, 0]])
+    R = np.eye(4) * 9.0
+    z_good = H @ np.array([3.05, 0.02, 0, 0])
+    z_bad = z_good.copy()
+    z_bad[2:] += 200.0  # the second cue is 200 px off
+    a = GatedUKF(x0, P0, pts)
+    sig = a.sigma_points()
+    acc = a.update(z_bad, sig, sig @ H.T, R, 2, 13.8, 10.8)
+    assert acc.tolist() == [True, False]
+    b = GatedUKF(x0, P0, pts)
+    sig = b.sigma_points()
+    b.update(z_good[:2], sig, sig @ H[:2].T, R[:2, :2], 1, 13.8, 10.8)
+    np.testing.assert_allclose(a.x, b.x, atol=1e-12)
+    np.testing.assert_allclose(a.P, b.P, atol=1e-12)
+
+
+def test_tracker_rejects_an_outlier_joint():
+    trk = make_tracker("visible-joint", DINGO)
+    fr = frames_static(DINGO, (3.0, 0.0), 31, seed=2)
+    for f in fr[:30]:
+        trk.update(f)
+    before = trk.update  # noqa: F841 (the tracker keeps running)
+    f = fr[30]
+    d = f.detections[0]
+    d.keypoints[11:13, 1] += 120.0  # both hips 120 px low
+    x_prev = trk.tracks[0].ukf.x.copy()
+    t = trk.update(f)[0]
+    assert math.hypot(t.x - 3.0, t.y) < 0.1
+    assert math.hypot(t.x - x_prev[0], t.y - x_prev[1]) < 0.05
+
+
+def test_variable_length_measurements():
+    """Any subset of cues updates the same filter; more cues, smaller covariance."""
+    res = {}
+    for name, drop in {"all": (), "legs": ("left_shoulder", "right_shoulder"),
+                       "knee_only": ("left_shoulder", "right_shoulder", "left_hip", "right_hip",
+                                     "left_ankle", "right_ankle")}.items():
+        trk = make_tracker("visible-joint", DINGO)
+        for f in frames_static(DINGO, (2.5, 0.0), 20, seed=3, drop=drop):
+            tracks = trk.update(f)
+        assert len(tracks) == 1
+        res[name] = (math.hypot(tracks[0].x - 2.5, tracks[0].y), np.trace(tracks[0].cov))
+    assert all(e < 0.15 for e, _ in res.values())
+    assert res["all"][1] < res["knee_only"][1]
+
+
+def test_ego_motion_static_person_stays_static_while_robot_turns():
+    n, dt = 80, 0.1
+    poses = []
+    for k in range(n):  # the robot turns left then right at 0.3 rad/s (up to 0.6 rad) while creeping forward
+        yaw = 0.3 * dt * (k if k < 20 else 40 - k if k < 60 else k - 80)
+        poses.append(Pose2D(0.02 * k, 0.0, yaw))
+    person = (3.5, 0.3)
+    trk = make_tracker("visible-joint", DINGO)
+    errs, speeds = [], []
+    for f in frames_static(DINGO, person, n, seed=4, poses=poses):
+        tracks = trk.update(f)
+        if f.detections and tracks:
+            t = tracks[0]
+            errs.append(math.hypot(t.x - person[0], t.y - person[1]))
+            speeds.append(math.hypot(t.vx, t.vy))
+            bx, by, *_ = track_in_base(t, f.odom)
+            tx, ty = f.odom.to_base(*person)
+            assert math.hypot(bx - tx, by - ty) == pytest.approx(errs[-1], abs=1e-9)
+    assert len(errs) == n  # the person stays in view and is tracked on every frame
+    assert len({t.track_id for t in trk.public_tracks()}) == 1
+    assert np.mean(errs[20:]) < 0.1
+    assert np.median(speeds[20:]) < 0.15
+
+
+def test_track_in_base_rotates_covariance():
+    from rpfd.types import Track
+
+    tr = Track(1, 2.0, 1.0, 0.5, 0.0, np.diag([0.04, 0.01]), True, 5, 0)
+    pose = Pose2D(1.0, 1.0, math.pi / 2)
+    x, y, vx, vy, cov = track_in_base(tr, pose)
+    assert (x, y) == pytest.approx((0.0, -1.0))
+    assert (vx, vy) == pytest.approx((0.0, -0.5))
+    np.testing.assert_allclose(cov, np.diag([0.01, 0.04]), atol=1e-12)
+    x, y, *_ = track_in_base(tr, None)
+    assert (x, y) == (2.0, 1.0)
