@@ -35,29 +35,31 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #     use_box_bottom: true  # use the box bottom edge as a sole-on-ground cue (Hoiem 2008)
 #     bottom_sigma_px: 3.0  # pixel noise std of the box bottom edge, constant part, px
 #     box_sigma_rel: 0.025  # box top/bottom edge noise std per px of box height
-#     bottom_toward_camera_m: 0.06  # the box bottom is the nearest sole point: this far in front of the person location, m
-#     bottom_sigma_horizontal_m: 0.07  # horizontal std of that sole point, m
+#     bottom_toward_camera_m: 0.1  # the box bottom is the nearest sole point, this far nearer the camera than the person location (toes, and in a stride the leading or trailing foot: 0.17..0.48 m for a 1.6 m walker), m
+#     bottom_sigma_horizontal_m: 0.12  # horizontal std of that sole point, m
+#     bottom_offset_px: 1.0  # the detector's box bottom lies this far below the sole's pixel, px
 #     bottom_sigma_height_m: 0.03  # height std of the lowest sole point, m
-#     bottom_max_below_ankle_frac: 0.12  # the box bottom is a ground cue only when it lies within this fraction of the box height below the lowest confident ankle (otherwise legs are occluded or the box is wrong)
+#     bottom_max_below_ankle_frac: 0.2  # the box bottom is a ground cue only when it lies within this fraction of the box height below the lowest confident ankle (otherwise legs are occluded or the box is wrong)
 #     use_box_top: true  # use the box top edge (head top, at stature) when the border does not cut it
 #     top_sigma_px: 3.0  # pixel noise std of the box top edge, constant part, px
 #     top_sigma_height_m: 0.04  # height std of the head top about stature, m
 #     use_box_width: true  # use the box width as a range cue, w = fx * M_W / z (eq. 6)
 #     width_rel_sigma: 0.15  # relative std of the box width about fx * M_W / z (arm swing, pose)
-#     width_ref_height_frac: 0.5  # height, as a fraction of stature, of the body point whose depth z scales w
+#     width_ref_height_frac: 0.7  # height, as a fraction of stature, of the body point whose depth z scales w (the widest part, arms and shoulders)
 #   prior:  # per-person prior model M_J (eq. 2)
 #     stature_default_m: 1.7  # stature assumed before a person is seen whole, m
-#     stature_sigma_m: 0.1  # std of the population stature prior (weak), m
+#     stature_sigma_m: 0.15  # std of the stature prior, m: weak (adults spread ~0.1 m) so that the data, not the prior, set the scale once close views of the sole have been seen
 #     stature_bounds_m: [1.0, 2.15]  # bounds of the fitted stature, m
 #     ratios: [0.82, 0.53, 0.285, 0.04]  # anthropometric neck, hip, knee, ankle heights as fractions of stature (weak prior)
 #     ratio_sigma: 0.02  # std of each height ratio about its prior, of stature
 #     width_default_m: 0.56  # person width M_W before a fit, m (public code 0.56)
 #     width_sigma_m: 0.1  # std of the person width prior, m
 #     width_bounds_m: [0.25, 1.2]  # bounds of the fitted person width, m
-#     window: 40  # number of full-body frames kept per person for the fit
-#     fit_frames: 15  # frames of the window used by one fit, evenly spread, newest included (bounds the fit's cost)
-#     min_frames: 5  # full-body frames needed before the first fit
-#     refit_every: 10  # refit after this many new full-body frames
+#     window: 60  # frames (sole + >= 2 joints seen) kept per person for the fit
+#     window_bands_m: [1.0, 2.0, 3.5]  # range band edges of the fit window, m: each band keeps window / n_bands frames, so the close views (steep sole ray: they fix the scale with a low camera) are not forgotten
+#     fit_frames: 16  # frames of the window used by one fit, spread over the bands, newest included (bounds its cost)
+#     min_frames: 5  # such frames needed before the first fit
+#     refit_every: 10  # refit after this many new such frames (the gap doubles after each refit, up to 16x)
 #     loss: soft_l1  # robust loss of the fit
 #     loss_scale: 2.0  # residual (in noise std) where the robust loss bends
 #     max_nfev: 60  # maximum function evaluations of one fit
@@ -76,9 +78,10 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #   association:  # association (eq. 6-7)
 #     edge_sigma_px: 6.0  # pixel std of a box side edge about its expectation
 #     edge_rel_sigma: 0.1  # extra edge std as a fraction of the expected width
-#     bottom_sigma_px: 8.0  # pixel std of the box bottom about the ground point
+#     bottom_sigma_px: 8.0  # pixel std of the box bottom / top about the projected sole / head top
 #     gate_prob: 0.9999  # chi-square probability of the association gate
 #     use_bottom: true  # also compare the box bottom with the projected ground point
+#     use_top: true  # also compare the box top with the projected head top (stature)
 #     birth_iou: 0.3  # an unmatched detection overlapping a track's box above this IoU spawns no track
 #     birth_min_dist_m: 0.35  # an unmatched detection located closer than this to a track spawns no track, m
 #     min_score: 0.2  # detections with a lower score are ignored
@@ -102,7 +105,7 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #   detector: movenet  # detector backend by name: built-in movenet | onnx-topdown, or a plug-in registered under the entry point group rpfd.detectors
 #   models_dir: null  # model cache; None = $RPFD_MODELS_DIR, else $XDG_CACHE_HOME/rpfd/models (~/.cache/rpfd/models)
 #   threads: 2  # ONNX Runtime intra-op threads (one per core is best)
-#   min_keypoint_score: 0.15  # joints below this confidence come out as [0, 0, 0] (not seen)
+#   min_keypoint_score: 0.2  # joints below this confidence come out as [0, 0, 0] (not seen)
 #   border_margin_px: 4.0  # joints placed outside the image, in the square padding or within this many px of the border come out as [0, 0, 0]: the model guesses there, it does not see
 #   movenet:  # movenet backend
 #     model: movenet-multipose  # model name in the models dir (see `rpfd models list`)
@@ -122,7 +125,7 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #     std: [58.395, 57.12, 57.375]  # pose input std, RGB (ImageNet)
 #     simcc_split_ratio: 2.0  # SimCC bins per input pixel (RTMPose: 2.0)
 #   appearance:  # appearance features
-#     backend: hsv  # hsv = colour histograms (default, measured better on vtest.avi and ~20x cheaper); mobilenet = MobileNetV2 ImageNet embedding of each region (needs the weights from `rpfd models fetch` and torch); hsv+mobilenet = both concatenated; none = no feature
+#     backend: hsv  # hsv = colour histograms (default, measured better on vtest.avi and ~20x cheaper); mobilenet = MobileNetV2 ImageNet embedding of the person box (needs the weights from `rpfd models fetch` and torch); hsv+mobilenet = both concatenated; none = no feature
 #     hue_bins: 16  # hue bins of the H-S histogram
 #     sat_bins: 4  # saturation bins of the H-S histogram
 #     gray_bins: 4  # value bins for low-saturation (grey) pixels, whose hue is noise
@@ -147,21 +150,24 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #     max_gap_s: 0.3  # the gesture may be unseen this long (keypoint dropout) without restarting the hold, s
 #     can_switch: true  # a gesture by another person while a target is followed makes that person the target
 #   appearance:  # Online ridge-regression classifier of the target against the other people in view.
-#     ridge_lambda: 1.0  # ridge regularisation lambda of (X^T X + lambda I) w = X^T y
+#     ridge_lambda: 0.1  # ridge regularisation lambda of (X^T X + lambda I) w = X^T y
 #     short_term: 32  # short-term memory: newest samples kept per class (FIFO)
 #     long_term: 256  # long-term memory per class: samples evicted from the short-term memory kept by reservoir sampling (a uniform sample of the whole history)
 #     initial_samples: 5  # target samples to collect in state 'training' before the classifier is trusted
-#     learn_min_confidence: 0.75  # learn from a frame only when the target confidence is at least this
+#     learn_min_confidence: 0.5  # learn from a frame only when the target confidence is at least this
 #     max_overlap: 0.0  # never learn from a frame where the target's box overlaps another person's box by more than this fraction of the smaller box (0 = any overlap blocks learning)
+#     max_dim: 128  # appearance vectors longer than this are reduced to this many values by a fixed seeded random projection (Johnson-Lindenstrauss), so a frame costs O(max_dim^2) whatever the embedding
 #     refresh_every: 200  # rank-k updates between two exact re-solves of the ridge system (numerical hygiene)
 #     seed: 0  # seed of the long-term reservoir sampling (runs are reproducible)
 #   reid:  # States and hysteresis: when the target is considered lost and when a candidate is accepted.
 #     lost_below: 0.35  # tracking -> re-identifying when the smoothed target confidence falls below this
 #     accept_above: 0.6  # a re-identification candidate counts a frame when its confidence is above this
+#     gated_accept_above: 0.6  # inside the motion gate of the lost target (and within max_predict_s of losing it) a candidate counts a frame already above this (a tracker that fragments the target's track; appearance must still not contradict)
 #     accept_frames: 5  # a candidate is accepted after this many consecutive frames above accept_above
 #     accept_frames_gated: 2  # as accept_frames, for a candidate that appears inside the motion gate of the lost target's predicted position (motion and appearance agree)
-#     strong_above: 0.8  # a candidate whose confidence stays above this is accepted after accept_frames_strong frames wherever it appears (a re-entry far from where the target left)
+#     strong_above: 0.7  # a candidate whose confidence stays above this is accepted after accept_frames_strong frames wherever it appears (a re-entry far from where the target left)
 #     accept_frames_strong: 3  # see strong_above
+#     inherit_s: 0.5  # a new track appearing within gate_m of where a re-identification candidate's track ended, at most this long before, continues that candidate's count of frames (a tracker fragmenting a person's track does not restart the evidence), s
 #     gate_m: 0.8  # motion gate: base radius around the target's predicted position, m
 #     gate_growth_mps: 0.6  # the motion gate grows by this much per second since the target was last seen, m/s
 #     max_predict_s: 3.0  # the lost target's position is extrapolated (constant velocity) for at most this long, s
@@ -184,6 +190,8 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #   k_lateral: 1.0  # holonomic base: lateral gain, (m/s) per m of error
 #   k_bearing: 2.5  # bearing gain, (rad/s) per rad of bearing error
 #   velocity_feedforward: 0.8  # fraction of the person's velocity fed forward (0 = pure feedback)
+#   distance_deadband_m: 0.1  # distance errors within this are ignored, m, full beyond twice it (continuous): no hunting around d_f
+#   standing_speed_mps: 0.15  # person speeds below this count as standing, fed forward in full beyond twice it (continuous): estimate noise does not make the robot dither
 #   max_linear_mps: 1.3  # linear speed limit |v|, m/s (Dingo 1.3)
 #   max_linear_accel_mps2: 1.0  # linear acceleration limit, m/s^2 (Dingo 1.0)
 #   max_angular_rads: 4.0  # angular speed limit |w|, rad/s (Dingo 4.0)
@@ -232,6 +240,8 @@ driver:  # Wheel driver: backend name, base model and geometry, motor start-up a
     channel: vcan0  # netdev (socketcan), tty (slcan) or channel name (virtual)
     # bitrate: 1000000  # CAN bit rate, bit/s (the Dingo bus runs at 1 Mbit/s)
     # tty_baudrate: 115200  # slcan only: serial baud rate of the tty
+    # send_timeout_s: 0.1  # a frame not handed to the bus within this is a send failure (driver error, wheels stopped), s
+    # slcan_settle_s: 2.0  # slcan only: wait after opening the tty before configuring the adapter, s (python-can's default 2 s; a pty needs none)
   # mock:  # mock backend settings
   #   wheel_tau_s: 0.05  # first-order lag of each wheel's speed loop, s (0 = ideal)
   #   latency_s: 0.0  # delay before a command reaches the wheels, s
@@ -265,18 +275,19 @@ logging:  # MCAP logging of everything (frames, calibration, detections, tracks,
   prefix: dingo-o  # file name prefix: PREFIX-YYYYmmdd-HHMMSS-NNN.mcap
   # images: true  # log camera frames as JPEG (foxglove.CompressedImage)
   image_every: 2  # log one frame in N (the detections of every frame are logged)
-  # jpeg_quality: 80  # JPEG quality of logged frames
+  jpeg_quality: 70  # JPEG quality of logged frames
   # compression: zstd  # MCAP chunk compression
   # chunk_kib: 1024  # chunk size, KiB: a crash loses at most the last chunk
   # flush_s: 1.0  # close the current chunk at least this often, s (bounds loss on a crash)
   rotate_mb: 1024.0  # start a new file beyond this size, MB
   # rotate_minutes: 30.0  # start a new file after this long, minutes
   min_free_mb: 2000.0  # disk-space guard: below this free space, stop logging images; below a quarter of it, stop logging entirely (driving continues)
-  keep_files: 50  # delete the oldest logs beyond this many files (0 = keep all)
+  keep_files: 20  # delete the oldest logs beyond this many files (0 = keep all)
 
 daemon:  # Daemon loop rates, queues, executor, health and failure policy.
   control_hz: 30.0  # control loop rate on the latest estimate, Hz
   # queue_size: 1  # bounded queues between stages; the oldest frame is dropped when full (latency beats throughput)
+  # tick_on_estimate: true  # also run a control tick as soon as a new estimate is ready (frame-to-command latency = processing time, not up to one control period more)
   # inference_threads: 1  # executor threads for model inference
   # diagnostics_hz: 1.0  # health/diagnostics publication rate, Hz
   on_driver_error: exit  # a driver failure: exit non-zero (systemd restarts us) or stop and reconnect

@@ -38,6 +38,10 @@ class CanConfig(Section):
     channel: str = Field("vcan0", min_length=1, description="netdev (socketcan), tty (slcan) or channel name (virtual)")
     bitrate: int = Field(1_000_000, gt=0, description="CAN bit rate, bit/s (the Dingo bus runs at 1 Mbit/s)")
     tty_baudrate: int = Field(115200, gt=0, description="slcan only: serial baud rate of the tty")
+    send_timeout_s: float = Field(0.1, gt=0, le=1.0, description="a frame not handed to the bus within this "
+                                  "is a send failure (driver error, wheels stopped), s")
+    slcan_settle_s: float = Field(2.0, ge=0, le=10.0, description="slcan only: wait after opening the tty "
+                                  "before configuring the adapter, s (python-can's default 2 s; a pty needs none)")
 
 
 class MockConfig(Section):
@@ -95,6 +99,15 @@ class DriverConfig(Section):
         names = available_drivers()
         if v not in names:
             raise ValueError(f"unknown driver {v!r}; available: {', '.join(sorted(names))}")
+        return v
+
+    @field_validator("wheel_separation_m", "mecanum_k_m")
+    @classmethod
+    def _geometry_matches_model(cls, v: float | None, info: ValidationInfo) -> float | None:
+        model = info.data.get("model")
+        wants = "dingo-d" if info.field_name == "wheel_separation_m" else "dingo-o"
+        if v is not None and model is not None and model != wants:
+            raise ValueError(f"only applies to model {wants} (model is {model})")
         return v
 
     @field_validator("motors")

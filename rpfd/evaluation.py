@@ -12,9 +12,21 @@ between the estimate and the truth in base_link:
   box count as misses (only computed when the estimates carry boxes).
 
 The same figures are given per band of true range |(x, y)| (0.5-1, 1-1.5, 1.5-3,
-3-6 m by default). Also: median / p95 error, false reports (a target reported
+3-6 m by default). Also: median / p95 error, reports out of view (a target reported
 while the truth has none in view) and the number of changes of the reported
-target's track id (a proxy of identity switches).
+target's track id (a new id after a re-identification counts too).
+
+Tracking only (simulator ground truth only): the same figures with an oracle
+identity, the target's track being the one associated with the target's
+detection (:func:`oracle`), as the tracking stage's own acceptance scores.
+
+All people (simulator ground truth only, which lists everyone in view): CLEAR
+MOT accuracy/precision of the confirmed tracks (:class:`MotScores`).
+
+Identity (simulator ground truth only, which names the target's detection per
+frame): on frames where the reported target's track was associated with a
+detection, ``wrong_person`` counts those where that detection is not the true
+target's (another person or a false positive), over ``identity_frames``.
 """
 
 from __future__ import annotations
@@ -27,7 +39,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from rpfd.errors import InputFormatError
+from rpfd.errors import InputFormatError, RpfdError
 from rpfd.io.observations import EstimateFrame, GroundTruth, read_estimates, read_ground_truth
 
 DEFAULT_BANDS: tuple[tuple[float, float], ...] = ((0.5, 1.0), (1.0, 1.5), (1.5, 3.0), (3.0, 6.0))
@@ -53,10 +65,16 @@ class Scores:
 class Evaluation:
     overall: Scores
     bands: dict[str, Scores] = field(default_factory=dict)
-    false_reports: int = 0
+    out_of_view_reports: int = 0
     truth_frames: int = 0
     missing_estimates: int = 0  # truth frames with no estimate line at that time
     target_id_changes: int = 0
+    identity_frames: int = 0  # frames where the reported target's detection and the true one's are known
+    wrong_person: int = 0  # of those, frames where the reported target is on someone else's detection
+    mot: MotScores | None = None  # all tracks vs everyone in view (simulator truth only)
+    oracle: Scores | None = None  # tracking only: the track on the target's detection (simulator truth only)
+    oracle_bands: dict[str, Scores] = field(default_factory=dict)
+    oracle_switches: int = 0
 
     def to_dict(self) -> dict:
         """Plain JSON-able dict; an infinite WLE (nothing reported) becomes null."""
@@ -66,9 +84,123 @@ class Evaluation:
 
         return {
             "overall": clean(self.overall), "bands": {k: clean(v) for k, v in self.bands.items()},
-            "false_reports": self.false_reports, "truth_frames": self.truth_frames,
+            "out_of_view_reports": self.out_of_view_reports, "truth_frames": self.truth_frames,
             "missing_estimates": self.missing_estimates, "target_id_changes": self.target_id_changes,
+            "identity_frames": self.identity_frames, "wrong_person": self.wrong_person,
+            "wrong_person_rate": (self.wrong_person / self.identity_frames) if self.identity_frames else None,
+            "mot": None if self.mot is None else asdict(self.mot),
+            "oracle": None if self.oracle is None else {
+                "overall": clean(self.oracle), "bands": {k: clean(v) for k, v in self.oracle_bands.items()},
+                "track_switches": self.oracle_switches},
         }
+
+
+@dataclass
+class MotScores:
+    """CLEAR MOT (Bernardin & Stiefelhagen 2008) of all confirmed tracks against everyone in view,
+    on the ground plane: a track and a person match when closer than ``gate`` m (optimal
+    assignment per frame, existing matches kept while within the gate).
+    MOTA = 1 - (misses + false tracks + id switches) / objects; MOTP = mean matched distance (m)."""
+
+    objects: int = 0
+    matches: int = 0
+    misses: int = 0
+    false_tracks: int = 0
+    id_switches: int = 0
+    mota: float | None = None
+    motp: float | None = None
+    gate: float = 1.0
+
+
+def oracle(estimates: list[EstimateFrame], truth: list[GroundTruth],
+           bands: tuple[tuple[float, float], ...] = DEFAULT_BANDS) -> tuple[Scores, dict[str, Scores], int] | None:
+    """Tracking-only scores with an oracle identity (simulator truth only): the target's track is
+    the one associated with the target's detection (kept until another track takes it), reported
+    when present and confirmed. Returns (overall, per band, track switches), or None without
+    the simulator's ``detection_index``."""
+    if not any(g.target is not None and g.target.detection_index is not None for g in truth):
+        return None
+    by_t = {round(e.t, 6): e for e in estimates}
+    target_id, switches = None, 0
+    errors: list[float | None] = []
+    ranges: list[float] = []
+    for g in truth:
+        e = by_t.get(round(g.t, 6))
+        tracks = e.tracks if e is not None else []
+        if g.target is not None and g.target.detection_index is not None:
+            for tr in tracks:
+                if tr.detection_index == g.target.detection_index:
+                    if target_id is not None and tr.track_id != target_id:
+                        switches += 1
+                    target_id = tr.track_id
+                    break
+        if g.target is None:
+            continue
+        cur = next((tr for tr in tracks if tr.track_id == target_id and tr.confirmed), None)
+        ranges.append(g.target.range)
+        errors.append(None if cur is None else math.hypot(cur.x - g.target.x, cur.y - g.target.y))
+    r = np.array(ranges)
+    per = {}
+    for lo, hi in bands:
+        idx = np.flatnonzero((r >= lo) & ((r < hi) if hi != bands[-1][1] else (r <= hi)))
+        per[band_name(lo, hi)] = scores([errors[i] for i in idx], [])
+    return scores(errors, []), per, switches
+
+
+def mot(estimates: list[EstimateFrame], truth: list[GroundTruth], gate: float = 1.0) -> MotScores | None:
+    """CLEAR MOT over the frames whose truth lists the people in view (simulator truth); None if none does."""
+    from scipy.optimize import linear_sum_assignment
+
+    by_t = {round(e.t, 6): e for e in estimates}
+    m = MotScores(gate=gate)
+    last: dict[int, int] = {}  # person id -> track id of its latest match
+    dist_sum = 0.0
+    scored = False
+    for g in truth:
+        if g.people is None:
+            continue
+        scored = True
+        e = by_t.get(round(g.t, 6))
+        tracks = [tr for tr in (e.tracks if e is not None else []) if tr.confirmed]
+        objs = g.people
+        m.objects += len(objs)
+        if not objs or not tracks:
+            m.misses += len(objs)
+            m.false_tracks += len(tracks)
+            continue
+        d = np.array([[math.hypot(tr.x - o.x, tr.y - o.y) for tr in tracks] for o in objs])
+        pairs: dict[int, int] = {}
+        # Keep last frame's correspondences that are still valid (CLEAR MOT continuity rule).
+        tid_index = {tr.track_id: j for j, tr in enumerate(tracks)}
+        for i, o in enumerate(objs):
+            j = tid_index.get(last.get(o.person_id, -1))
+            if j is not None and d[i, j] < gate and j not in pairs.values():
+                pairs[i] = j
+        free_o = [i for i in range(len(objs)) if i not in pairs]
+        free_t = [j for j in range(len(tracks)) if j not in pairs.values()]
+        if free_o and free_t:
+            sub = d[np.ix_(free_o, free_t)]
+            cost = np.where(sub < gate, sub, 1e6)
+            rows, cols = linear_sum_assignment(cost)
+            for r, c in zip(rows, cols):
+                if cost[r, c] < 1e6:
+                    pairs[free_o[r]] = free_t[c]
+        for i, j in pairs.items():
+            pid, tid = objs[i].person_id, tracks[j].track_id
+            if pid in last and last[pid] != tid:
+                m.id_switches += 1
+            last[pid] = tid
+            dist_sum += d[i, j]
+        m.matches += len(pairs)
+        m.misses += len(objs) - len(pairs)
+        m.false_tracks += len(tracks) - len(pairs)
+    if not scored:
+        return None
+    if m.objects:
+        m.mota = 1.0 - (m.misses + m.false_tracks + m.id_switches) / m.objects
+    if m.matches:
+        m.motp = dist_sum / m.matches
+    return m
 
 
 def _box_centre(b) -> tuple[float, float]:
@@ -106,10 +238,12 @@ def band_name(lo: float, hi: float) -> str:
 
 
 def evaluate(estimates: list[EstimateFrame], truth: list[GroundTruth],
-             bands: tuple[tuple[float, float], ...] = DEFAULT_BANDS, with_boxes: bool | None = None) -> Evaluation:
+             bands: tuple[tuple[float, float], ...] = DEFAULT_BANDS, with_boxes: bool | None = None,
+             mot_gate: float = 1.0) -> Evaluation:
     """Score estimates against ground truth (module docstring).
 
     with_boxes: compute the 50-px box accuracy; None = when any estimate carries a target box.
+    mot_gate: matching distance of the multi-person CLEAR MOT scores (m).
     """
     by_t = {round(e.t, 6): e for e in estimates}
     if with_boxes is None:
@@ -132,9 +266,15 @@ def evaluate(estimates: list[EstimateFrame], truth: list[GroundTruth],
             if last_id is not None and est.track_id != last_id:
                 ev.target_id_changes += 1
             last_id = est.track_id
+        if est is not None and g.detection_ids is not None:
+            det = next((tr.detection_index for tr in e.tracks if tr.track_id == est.track_id), None)
+            if det is not None:
+                ev.identity_frames += 1
+                true_det = g.target.detection_index if g.target is not None else None
+                ev.wrong_person += det != true_det
         if g.target is None:
             if est is not None:
-                ev.false_reports += 1
+                ev.out_of_view_reports += 1
             continue
         ranges.append(g.target.range)
         errors.append(None if est is None else math.hypot(est.x - g.target.x, est.y - g.target.y))
@@ -146,6 +286,10 @@ def evaluate(estimates: list[EstimateFrame], truth: list[GroundTruth],
             (cu, cv), (tu, tv) = _box_centre(est.box), _box_centre(g.target.box)
             hits.append(math.hypot(cu - tu, cv - tv) <= BOX_RADIUS_PX)
     ev.overall = scores(errors, hits)
+    ev.mot = mot(estimates, truth, mot_gate)
+    orc = oracle(estimates, truth, bands)
+    if orc is not None:
+        ev.oracle, ev.oracle_bands, ev.oracle_switches = orc
     r = np.array(ranges)
     for lo, hi in bands:
         idx = np.flatnonzero((r >= lo) & (r < hi)) if hi != bands[-1][1] else np.flatnonzero((r >= lo) & (r <= hi))
@@ -169,9 +313,86 @@ def format_table(ev: Evaluation) -> str:
         lines.append(f"{name:<10}{s.frames:>7}{s.reported:>9}{_fmt(s.ale):>8}{_fmt(s.recall):>8}{_fmt(s.wle):>8}"
                      f"{_fmt(s.median_error):>8}{_fmt(s.p95_error):>8}{_fmt(s.box_accuracy):>8}")
     lines.append(f"truth frames {ev.truth_frames}, target out of view {ev.truth_frames - ev.overall.frames}, "
-                 f"false reports {ev.false_reports}, target id changes {ev.target_id_changes}, "
+                 f"reports out of view {ev.out_of_view_reports}, target id changes {ev.target_id_changes}, "
                  f"missing estimate lines {ev.missing_estimates}")
+    if ev.oracle is not None:
+        lines.append("tracking only (oracle identity: the track on the target's detection):")
+        for name, sc in [("all", ev.oracle)] + list(ev.oracle_bands.items()):
+            lines.append(f"{name:<10}{sc.frames:>7}{sc.reported:>9}{_fmt(sc.ale):>8}{_fmt(sc.recall):>8}"
+                         f"{_fmt(sc.wle):>8}{_fmt(sc.median_error):>8}{_fmt(sc.p95_error):>8}")
+        lines.append(f"track switches on the target {ev.oracle_switches}")
+    if ev.mot is not None and ev.mot.objects:
+        mo = ev.mot
+        lines.append(f"all people (CLEAR MOT, gate {mo.gate:g} m): MOTA {_fmt(mo.mota)}, MOTP {_fmt(mo.motp)} m, "
+                     f"{mo.objects} person-frames, misses {mo.misses}, false tracks {mo.false_tracks}, "
+                     f"id switches {mo.id_switches}")
+    if ev.identity_frames:
+        lines.append(f"identity: reported target on someone else's detection in {ev.wrong_person} of "
+                     f"{ev.identity_frames} frames ({100.0 * ev.wrong_person / ev.identity_frames:.1f} %)")
     return "\n".join(lines)
+
+
+def plot(estimates: list[EstimateFrame], truth: list[GroundTruth], path: str, width: int = 1200) -> None:
+    """Time plot (PNG, drawn with OpenCV): the target's true and estimated x and y in base_link
+    (top), the location error (bottom); grey where the target is out of view, red ticks where
+    it is in view but not reported."""
+    import cv2
+
+    by_t = {round(e.t, 6): e for e in estimates}
+    ts = np.array([g.t for g in truth])
+    if ts.size < 2:
+        raise InputFormatError("need at least two ground-truth frames to plot", path=path)
+
+    def est_of(g):
+        e = by_t.get(round(g.t, 6))
+        return e.target if e is not None and e.target is not None and e.target.found else None
+
+    tx = np.array([g.target.x if g.target else np.nan for g in truth])
+    ty = np.array([g.target.y if g.target else np.nan for g in truth])
+    ex = np.array([est_of(g).x if est_of(g) else np.nan for g in truth])
+    ey = np.array([est_of(g).y if est_of(g) else np.nan for g in truth])
+    err = np.hypot(ex - tx, ey - ty)
+    h_top, h_bot, m = 360, 220, 50
+    img = np.full((h_top + h_bot + 3 * m, width, 3), 255, np.uint8)
+    t0, t1 = float(ts[0]), float(ts[-1])
+
+    def u(t):
+        return (m + (np.asarray(t) - t0) / max(t1 - t0, 1e-9) * (width - 2 * m)).astype(int)
+
+    def panel(top, h, series, lo, hi, label):
+        cv2.rectangle(img, (m, top), (width - m, top + h), (0, 0, 0), 1)
+        cv2.putText(img, label, (m, top - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1)
+        for k in range(len(ts)):
+            if truth[k].target is None:
+                cv2.line(img, (int(u(ts[k])), top + 1), (int(u(ts[k])), top + h - 1), (225, 225, 225), 2)
+            elif est_of(truth[k]) is None:
+                cv2.line(img, (int(u(ts[k])), top + h - 8), (int(u(ts[k])), top + h - 1), (0, 0, 255), 2)
+        for v, txt in ((lo, f"{lo:.1f}"), (hi, f"{hi:.1f}")):
+            y = int(top + h - (v - lo) / (hi - lo) * h)
+            cv2.putText(img, txt, (5, y + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
+        for vals, col, thick in series:
+            ys = top + h - (np.clip(vals, lo, hi) - lo) / (hi - lo) * h
+            for k in range(1, len(ts)):
+                if np.isfinite(ys[k - 1]) and np.isfinite(ys[k]):
+                    cv2.line(img, (int(u(ts[k - 1])), int(ys[k - 1])), (int(u(ts[k])), int(ys[k])), col, thick,
+                             cv2.LINE_AA)
+
+    allv = np.concatenate([tx, ty, ex, ey])
+    allv = allv[np.isfinite(allv)]
+    lo, hi = (float(allv.min()) - 0.2, float(allv.max()) + 0.2) if allv.size else (-1.0, 1.0)
+    panel(m, h_top, [(tx, (0, 0, 0), 2), (ty, (0, 150, 0), 2), (ex, (200, 80, 0), 1), (ey, (0, 120, 255), 1)],
+          lo, hi, "x true (black), y true (green), x est (blue), y est (orange) [m, base_link]")
+    e_hi = max(0.5, float(np.nanpercentile(err, 99)) if np.isfinite(err).any() else 0.5)
+    panel(2 * m + h_top, h_bot, [(err, (0, 0, 200), 1)], 0.0, e_hi,
+          "location error [m]; grey: target out of view, red ticks: in view, not reported")
+    cv2.putText(img, f"t {t0:.1f} .. {t1:.1f} s", (width // 2 - 60, img.shape[0] - 15), cv2.FONT_HERSHEY_SIMPLEX,
+                0.5, (0, 0, 0), 1)
+    try:
+        ok = cv2.imwrite(path, img)
+    except cv2.error:  # unknown extension
+        ok = False
+    if not ok:
+        raise InputFormatError("cannot write the plot (is the extension .png? does the folder exist?)", path=path)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -179,12 +400,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("truth", help="ground-truth file (JSON Lines)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.add_argument("--lenient", action="store_true", help="skip malformed lines instead of failing")
+    p.add_argument("--plot", metavar="PNG", help="also draw the target's x, y and error over time")
+    p.add_argument("--mot-gate", type=float, default=1.0, metavar="M",
+                   help="matching distance of the all-people CLEAR MOT scores, m (default 1.0)")
 
 
 def run(args: argparse.Namespace) -> int:
     est = read_estimates(args.estimates, lenient=args.lenient)
     gt = read_ground_truth(args.truth, lenient=args.lenient)
-    ev = evaluate(est, gt)
+    if not args.mot_gate > 0:
+        raise RpfdError(f"--mot-gate must be > 0 (got {args.mot_gate})")
+    ev = evaluate(est, gt, mot_gate=args.mot_gate)
+    if args.plot:
+        plot(est, gt, args.plot)
     if args.json:
         json.dump(ev.to_dict(), sys.stdout, indent=1, allow_nan=False)
         sys.stdout.write("\n")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import threading
 import time
 from pathlib import Path
 
@@ -10,6 +11,8 @@ from drivers.mock import MockDriver
 from rpfd.daemon import clock
 from rpfd.daemon.pipeline import Daemon
 from rpfd.profile import load_profile
+from rpfd.sim.scenario import PersonSpec, ScenarioConfig, generate
+from rpfd.sources.base import Frame, FrameSource
 
 REPO = Path(__file__).resolve().parents[1]
 SIM_PROFILE = REPO / "configs" / "sim.yaml"
@@ -58,3 +61,38 @@ def run_sim(prof, *, driver=None, logger=None, extra=None, virtual=True):
         return await d.run(), d
 
     return clock.run(main(), virtual=virtual)
+
+
+class StallingSource(FrameSource):
+    """Perception-level frames of a person walking away at 2..4 m, at 30 Hz; stalls (blocks) after `stall_after` s."""
+
+    finite = False
+
+    def __init__(self, stall_after: float):
+        super().__init__()
+        cfg = ScenarioConfig(duration=6.0, fps=30.0, people=[PersonSpec(role="target", waypoints=[(2.5, 0.0), (6.0, 0.0)],
+                                                                             speed=0.6, jitter=0.0)])
+        self.seq = generate(cfg, seed=3)
+        self.stall_after = stall_after
+        self.closed = threading.Event()
+        self.stalled_at: float | None = None
+        self.k = 0
+        self.t0 = None
+
+    def open(self):
+        self.t0 = time.monotonic()
+
+    def read(self):
+        if self.k / 30.0 >= self.stall_after:
+            if self.stalled_at is None:
+                self.stalled_at = time.monotonic()
+            self.closed.wait(10.0)  # a camera that stopped delivering
+            return None
+        time.sleep(max(0.0, self.t0 + self.k / 30.0 - time.monotonic()))
+        fo = self.seq.frames[self.k]
+        f = Frame(index=self.k, media_t=self.k / 30.0, observations=fo)
+        self.k += 1
+        return f
+
+    def close(self):
+        self.closed.set()

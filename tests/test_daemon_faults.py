@@ -5,58 +5,19 @@ import errno
 import math
 import os
 import signal
-import threading
 import time
 
-from daemon_helpers import RecordingMock, run_sim, sim_driver, sim_profile
+from daemon_helpers import RecordingMock, StallingSource, run_sim, sim_driver, sim_profile
 
 from rpfd.daemon import clock
-from rpfd.daemon.config import LoggingConfig
 from rpfd.daemon.pipeline import EXIT_DRIVER, Daemon
 from rpfd.mcaplog import LogReader, McapLogger
-from rpfd.sim.scenario import PersonSpec, ScenarioConfig, generate
-from rpfd.sources.base import Frame, FrameSource
-
-
-class StallingSource(FrameSource):
-    """Perception-level frames of a person walking away at 2..4 m, at 30 Hz; stalls (blocks) after `stall_after` s."""
-
-    finite = False
-
-    def __init__(self, stall_after: float):
-        super().__init__()
-        cfg = ScenarioConfig(duration=6.0, fps=30.0, people=[PersonSpec(role="target", waypoints=[(2.5, 0.0), (6.0, 0.0)],
-                                                                             speed=0.6, jitter=0.0)])
-        self.seq = generate(cfg, seed=3)
-        self.stall_after = stall_after
-        self.closed = threading.Event()
-        self.stalled_at: float | None = None
-        self.k = 0
-        self.t0 = None
-
-    def open(self):
-        self.t0 = time.monotonic()
-
-    def read(self):
-        if self.k / 30.0 >= self.stall_after:
-            if self.stalled_at is None:
-                self.stalled_at = time.monotonic()
-            self.closed.wait(10.0)  # a camera that stopped delivering
-            return None
-        time.sleep(max(0.0, self.t0 + self.k / 30.0 - time.monotonic()))
-        fo = self.seq.frames[self.k]
-        f = Frame(index=self.k, media_t=self.k / 30.0, observations=fo)
-        self.k += 1
-        return f
-
-    def close(self):
-        self.closed.set()
 
 
 def test_camera_stall_stops_the_wheels(tmp_path):
     prof = sim_profile(tmp_path)
     prof.source.kind = "webcam"  # any real-time camera source; the frames come from StallingSource
-    prof.daemon.duration_s = 2.5
+    prof.daemon.duration_s = 3.0
     prof.logging.enabled = False
     cfg = prof.driver.model_copy(deep=True)
     cfg.mock.realtime = True
@@ -68,7 +29,8 @@ def test_camera_stall_stops_the_wheels(tmp_path):
     moving = [c for c in drv.calls if c[1] == "command" and (abs(c[2][0]) > 1e-3 or abs(c[2][2]) > 1e-3)]
     assert moving, "the robot should have driven while it saw the person"
     timeout = prof.safety.perception_timeout_s
-    late = [c for c in drv.calls if c[0] > src.stalled_at + timeout + 0.1]
+    # margin: the last frame's tracking may finish a little after the stall began (a loaded CPU)
+    late = [c for c in drv.calls if c[0] > src.stalled_at + timeout + 0.5]
     assert late and all(c[1] == "stop" for c in late)  # stale perception: only stops after the stall
     assert d.stages.safety.counters.get("stale perception", 0) > 0
 

@@ -68,3 +68,23 @@ def test_sim_with_a_real_driver_is_refused(tmp_path):
     p = subprocess.run([sys.executable, "-m", "rpfd", "run", "--profile", str(f)], capture_output=True, text=True,
                        timeout=60)
     assert p.returncode == 2 and "driver.name must be 'mock'" in p.stderr
+
+
+def _keys(cls, prefix=""):
+    from rpfd.config import Section
+
+    for name, f in cls.model_fields.items():
+        ann = f.annotation
+        yield prefix + name, name
+        if isinstance(ann, type) and issubclass(ann, Section):
+            yield from _keys(ann, prefix + name + ".")
+
+
+@pytest.mark.parametrize("name", ["sim", "dingo-d", "dingo-o"])
+def test_every_schema_key_is_listed(name):
+    """configs/generate.py lists every key; a stage that adds one makes this fail until it is rerun."""
+    from rpfd.profile import profile_class
+
+    text = (CONFIGS / f"{name}.yaml").read_text()
+    missing = [path for path, key in _keys(profile_class()) if f"{key}:" not in text]
+    assert not missing, f"re-run python3 configs/generate.py; missing: {missing}"

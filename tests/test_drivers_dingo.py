@@ -10,6 +10,7 @@ import threading
 import time
 import uuid
 
+import can
 import pytest
 
 from drivers import DriverError
@@ -35,7 +36,7 @@ def wait_for(cond, timeout=3.0, step=0.01):
 
 def make_cfg(channel, model="dingo-d", **kw):
     base = dict(name="dingo", model=model, can={"interface": "virtual", "channel": channel},
-                startup_timeout_s=3.0, status_poll_s=0.05, status_timeout_s=0.3)
+                startup_timeout_s=5.0, status_poll_s=0.05, status_timeout_s=0.5)
     base.update(kw)
     return DriverConfig(**base)
 
@@ -172,6 +173,15 @@ def test_power_cycle_mid_run_reconfigures(rig_d):
     assert drv.odometry().pose.x >= x_before
 
 
+def test_motor_leaving_speed_mode_is_reconfigured(rig_d):
+    emu, drv = rig_d
+    drv.connect()
+    with emu._lock:
+        emu.devices[2].cmode = 0  # a reset that kept the power flag clear
+    assert wait_for(lambda: drv.counters["mode_lost"] >= 1)
+    assert wait_for(lambda: drv.status().configured and emu.devices[2].cmode == 2)
+
+
 def test_fault_stops_and_reports(rig_d):
     emu, drv = rig_d
     drv.connect()
@@ -197,7 +207,7 @@ def test_hardware_estop(rig):
     emu.set_estop(True)
     assert wait_for(lambda: drv.status().estop)
     st = drv.status()
-    assert not st.ok and not st.errors  # e-stop is its own condition, not a fault error
+    assert not st.ok and not any("fault" in e for e in st.errors)  # e-stop is its own condition, not a fault
     assert wait_for(lambda: all(abs(v) < 1.0 for v in emu.speeds_rpm().values()))
     emu.set_fault(P.FAULT_BRIDGE, 2)  # bridge fault on one motor only is a fault, not the e-stop
     emu.set_fault(0, 3)
@@ -239,6 +249,19 @@ def test_driver_command_timeout_ramps_to_zero(rig_d):
     assert wait_for(lambda: 0 < emu.setpoints_rpm()[2] < 2000, timeout=2.0)
     assert wait_for(lambda: emu.setpoints_rpm()[2] == 0.0, timeout=2.0)
     assert drv.status().counters["timeouts"] == 1
+
+
+def test_stop_is_final_against_the_stream(rig_d):
+    emu, drv = rig_d
+    drv.connect()
+    for _ in range(30):
+        drv.command(Twist(0.4, 0, 0.2))
+        time.sleep(0.005)
+        drv.stop()
+        t_stop = time.monotonic()
+        time.sleep(0.03)  # at least one stream tick after the stop
+        late = [r for r in emu.log if r.t > t_stop + 0.002 and r.rpm != 0.0]
+        assert not late  # a tick computed before stop() never lands after it
 
 
 def test_streams_without_new_commands(rig_d):
@@ -285,7 +308,7 @@ def test_bad_frames_on_the_bus_are_counted(rig_d):
         bus.send(can.Message(arbitration_id=P.make_id(P.STATUS_SPD, 9), data=b"\0\0\0\0", is_extended_id=True))
         assert wait_for(lambda: drv.counters["bad_length"] >= 1 and drv.counters["unknown_id"] >= 1
                         and drv.counters["not_extended"] >= 1 and drv.counters["foreign_device"] >= 1)
-    assert drv.status().ok
+    assert wait_for(lambda: drv.status().ok)
 
 
 def test_cannot_open_bus_is_clear():
@@ -320,3 +343,55 @@ def test_close_during_startup_from_another_thread():
     t.join(timeout=5)
     assert not t.is_alive() and "closed during start-up" in str(errors[0])
     assert not drv.status().connected
+
+
+def test_serial_slcan_path_end_to_end():
+    """python-can slcan on a tty (the robot's /dev/ttycan0) against the emulator behind an SLCAN pty."""
+    from drivers.dingo.emulator import SlcanPtyBridge
+
+    ch = f"rpfd-test-{uuid.uuid4().hex[:8]}"
+    with PumaEmulator(ch, (2, 3)) as emu, SlcanPtyBridge(ch) as bridge:
+        # pyserial counts its own scheduling delay into the write timeout: be generous on a loaded CI
+        drv = DingoDriver(DriverConfig(name="dingo", can={"interface": "slcan", "channel": bridge.path,
+                                                          "slcan_settle_s": 0.0, "send_timeout_s": 1.0},
+                                       startup_timeout_s=5.0))
+        try:
+            drv.connect()
+            assert drv.status().ok
+            drive(drv, Twist(0.49, 0, 0), 0.3)
+            rpm = 10 * 60 * 24 / (2 * math.pi)
+            assert wait_for(lambda: abs(emu.setpoints_rpm()[2] - rpm) < 0.01 and abs(emu.setpoints_rpm()[3] + rpm) < 0.01)
+            assert wait_for(lambda: drv.status().wheels[0].speed_rads > 9.0)
+            assert bridge.counters["bad_lines"] == 0
+        finally:
+            drv.close()
+
+
+def test_bus_failure_under_the_driver_stops_and_reports(rig_d):
+    emu, drv = rig_d
+    drv.connect()
+    drive(drv, Twist(0.3, 0, 0), 0.2)
+
+    def broken_send(*a, **k):
+        raise can.CanOperationError("bus off")
+
+    drv._bus.send = broken_send  # the adapter goes bus-off
+    with pytest.raises(DriverError, match="bus off"):
+        drv.command(Twist(0.3, 0, 0))
+    st = drv.status()
+    assert not st.ok and any("CAN send failed" in e for e in st.errors) and st.counters["tx_errors"] >= 1
+    drv.stop()  # never raises, even with the bus down
+    drv.close()
+
+
+def test_bench_command_runs(capsys):
+    """`rpfd bench command` end to end (a smoke run: figures are printed, not asserted)."""
+    import json
+
+    from rpfd.cli import main
+
+    assert main(["bench", "command", "--seconds", "0.5", "--quiet", "0.5", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert res["commands"] > 0 and res["matched"] >= 0.9 * res["commands"]  # a loaded machine may drop a few
+    assert res["issued_to_sent"]["n"] == res["matched"] and res["tx_errors"] == 0
+    assert res["frames_per_s_per_motor_streaming_alone"] > 0

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from drivers.kinematics import diff_drive, integrate_pose, mecanum
@@ -31,6 +31,7 @@ def test_mecanum_formula():
     assert fr == pytest.approx((vx + vy + kk * w) / r)
 
 
+@settings(derandomize=True, deadline=None)
 @given(speeds, speeds, speeds)
 def test_round_trips(vx, vy, w):
     m = mecanum(0.05, 0.4954)

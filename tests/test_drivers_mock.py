@@ -146,6 +146,7 @@ def test_stop_close_any_state():
     ({"driver": {"can": {"interface": "pcan"}}}, "driver.can.interface"),
     ({"driver": {"status_poll_s": 1.0}}, "driver.status_timeout_s"),
     ({"driver": {"speed": 1}}, "driver.speed: unknown key"),
+    ({"driver": {"mecanum_k_m": 0.47}}, "driver.mecanum_k_m: Value error, only applies to model dingo-o"),
 ])
 def test_bad_driver_profile(section, expected):
     with pytest.raises(ProfileError) as ei:

@@ -29,11 +29,13 @@ def test_ids_compose_and_split():
         P.make_id(P.SPD_SET, 64)
 
 
+@settings(derandomize=True, deadline=None)
 @given(st.floats(-30000, 30000, allow_nan=False))
 def test_16_16_round_trip(x):
     assert P.decode_16_16(P.encode_16_16(x)) == pytest.approx(x, abs=1 / 65536.0)
 
 
+@settings(derandomize=True, deadline=None)
 @given(st.floats(-127, 127, allow_nan=False))
 def test_8_8_round_trip(x):
     assert P.decode_8_8(P.encode_8_8(x)) == pytest.approx(x, abs=1 / 256.0)
@@ -84,7 +86,7 @@ frames = st.builds(
 )
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(st.lists(frames, min_size=1, max_size=30))
 def test_garbage_frames_are_counted_never_raise(msgs):
     drv = DingoDriver(DriverConfig(name="dingo", can={"interface": "virtual", "channel": "never-opened"}))

@@ -194,3 +194,27 @@ def test_lost_during_training_uses_motion_only():
     got = [run(ident, 0.2 + 0.1 * k, [person(4, 3.1, 0.0, looks("target"), index=0)]).track_id for k in range(6)]
     assert got[:4] == [None] * 4 and got[4] == 4
     assert ident.state in (IdentState.TRAINING, IdentState.TRACKING)
+
+
+def test_evidence_survives_a_fragmented_track():
+    """A tracker that restarts the re-entering target's track every frame or two does not restart the count."""
+    looks = Looks()
+    ident = make_identifier(None, CAM)
+    est, t = start(ident, looks)
+    run(ident, t, [])
+    t += 3.5  # far from the predicted position: accept_frames_strong (3) frames above strong_above
+    ids = []
+    for tid in (10, 11, 11):  # track 10 ends after one frame, 11 starts where it was
+        ids.append(run(ident, t, [person(tid, 3.0, -3.5, looks("target"), index=0)]).track_id)
+        t += 0.1
+    assert ids == [None, None, 11]
+    # A new track elsewhere does not inherit anything.
+    ident2 = make_identifier(None, CAM)
+    est, t = start(ident2, looks)
+    run(ident2, t, [])
+    t += 3.5
+    ids = []
+    for tid, y in ((10, -3.5), (12, 3.5), (12, 3.5), (12, 3.5)):
+        ids.append(run(ident2, t, [person(tid, 3.0, y, looks("target"), index=0)]).track_id)
+        t += 0.1
+    assert ids == [None, None, None, 12]

@@ -9,7 +9,7 @@ import pytest
 from rpfd.errors import InputFormatError
 from rpfd.geometry import CameraModel
 from rpfd.io.observations import (
-    EstimateFrame, GroundTruth, ObservationReader, TargetTruth, TrackOut, read_estimates, read_ground_truth,
+    EstimateFrame, GroundTruth, ObservationReader, PersonTruth, TargetTruth, TrackOut, read_estimates, read_ground_truth,
     read_observations, write_estimates, write_ground_truth, write_observations,
 )
 from rpfd.types import Detection, FrameObservations, Pose2D, TargetEstimate
@@ -87,7 +87,9 @@ def test_header_exact_format(tmp_path):
 
 
 def test_ground_truth_round_trip(tmp_path):
-    truth = [GroundTruth(0.0, TargetTruth(1.5, -0.25, np.array([1.0, 2.0, 30.0, 40.0]), 0.8, 1), Pose2D(1, 2, 0.3), [2, 0, -1]),
+    truth = [GroundTruth(0.0, TargetTruth(1.5, -0.25, np.array([1.0, 2.0, 30.0, 40.0]), 0.8, 1), Pose2D(1, 2, 0.3), [2, 0, -1],
+                         [PersonTruth(0, 1.5, -0.25, np.array([1.0, 2.0, 30.0, 40.0]), 0.8, 1.8, 0.5,
+                                      {"neck": 1.4, "hip": 0.88, "knee": 0.44}), PersonTruth(2, 4.0, 1.0)]),
              GroundTruth(0.1, None), GroundTruth(0.2, TargetTruth(3.0, 0.0, None))]
     p = tmp_path / "g.jsonl"
     write_ground_truth(p, truth)
@@ -95,6 +97,10 @@ def test_ground_truth_round_trip(tmp_path):
     assert back[1].target is None and back[2].target.box is None
     assert back[0].target.x == 1.5 and back[0].target.detection_index == 1
     assert back[0].detection_ids == [2, 0, -1]
+    assert [(p.person_id, p.x, p.visible_fraction) for p in back[0].people] == [(0, 1.5, 0.8), (2, 4.0, None)]
+    assert back[1].people is None
+    assert back[0].people[0].stature == 1.8 and back[0].people[0].prior == {"neck": 1.4, "hip": 0.88, "knee": 0.44}
+    assert back[0].people[1].prior is None
     np.testing.assert_allclose(back[0].target.box, [1, 2, 30, 40])
     lines = [json.loads(l) for l in p.read_text().splitlines()]
     assert lines[1] == {"t": 0.0 + 0.1, "target": None}
@@ -169,6 +175,8 @@ def _bad_case(name):
     if name == "wrong_format":
         h["format"] = "something/2"
         return [h, f], 1, "format", "unsupported"
+    if name == "image_size":
+        return [h, {"t": 0.0, "detections": [], "image_size": [640]}], 2, "image_size", "width, height"
     if name == "not_object":
         return [h, "[1, 2]"], 2, None, "JSON object"
     raise AssertionError(name)
@@ -176,7 +184,7 @@ def _bad_case(name):
 
 BAD = ["malformed_json", "keypoint_count", "keypoint_triple", "nan_keypoint", "nan_box", "negative_box", "box_short",
        "score_range", "missing_t", "t_backwards", "target_range", "odom_field", "header_no_camera",
-       "camera_missing_field", "camera_bad_value", "wrong_format", "not_object"]
+       "camera_missing_field", "camera_bad_value", "wrong_format", "not_object", "image_size"]
 
 
 @pytest.mark.parametrize("case", BAD)
@@ -238,6 +246,10 @@ def test_ground_truth_bad_lines(tmp_path):
     p.write_text('{"t": 0, "target": {"x": 1, "y": 0, "box": [5, 5, 1, 9]}}\n')
     with pytest.raises(InputFormatError, match="negative size"):
         read_ground_truth(p)
+    p.write_text('{"t": 0, "target": null, "people": [{"id": 1, "x": 1, "y": 0}, {"id": "a", "x": 1, "y": 0}]}\n')
+    with pytest.raises(InputFormatError) as ei:
+        read_ground_truth(p)
+    assert ei.value.field == "people[1].id"
 
 
 def test_writer_refuses_nan(tmp_path):

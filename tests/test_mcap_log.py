@@ -176,3 +176,17 @@ def test_enospc_mid_write_degrades_without_raising(tmp_path):
     # what reached the disk is readable up to its last complete chunk
     info = LogReader(lg.stats.files[0], allow_truncated=True).check()
     assert info.messages > 0 and not info.complete
+
+
+def test_rotation_by_time(tmp_path):
+    import time as _time
+
+    c = LoggingConfig(directory=str(tmp_path), rotate_minutes=0.004, chunk_kib=16)  # 0.24 s
+    lg = McapLogger(c, profile_yaml="name: t\n").start()
+    for i in range(12):
+        lg.log("/control/cmd_vel", i * 10**8, {"t": i * 0.1, "vx": 0.0, "vy": 0.0, "wz": 0.0})
+        _time.sleep(0.1)
+    lg.close()
+    assert len(lg.stats.files) >= 2
+    total = sum(LogReader(f).check().per_topic.get("/control/cmd_vel", 0) for f in lg.stats.files)
+    assert total == 12  # nothing lost across the rotations

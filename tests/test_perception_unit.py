@@ -84,10 +84,24 @@ def test_movenet_decoding_padding_border_nms(tmp_path):
     assert kp[j, 2] == pytest.approx(0.8)
 
 
-def test_movenet_rejects_wrong_model(tmp_path):
-    from tests.test_perception_topdown import _yolox
+def _float_detector_model(path):
+    """A YOLOX-like float32 [1, 3, 64, 64] -> [1, 2, 7] graph: a model of the wrong kind for MoveNet."""
+    inits = [numpy_helper.from_array(np.ones((1, 2, 7), np.float32), "rows"),
+             numpy_helper.from_array(np.array(0.0, np.float32), "zero")]
+    nodes = [helper.make_node("ReduceSum", ["images"], ["s"], keepdims=0),
+             helper.make_node("Mul", ["s", "zero"], ["z"]),
+             helper.make_node("Add", ["rows", "z"], ["output"])]
+    g = helper.make_graph(nodes, "yolox_like",
+                          [helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, 64, 64])],
+                          [helper.make_tensor_value_info("output", TensorProto.FLOAT, [1, 2, 7])], initializer=inits)
+    m = helper.make_model(g, opset_imports=[helper.make_opsetid("", 13)])
+    m.ir_version = 8
+    onnx.save(m, str(path))
+    return path
 
-    m = _yolox(tmp_path / "yolox.onnx", [[1, 1, 1, 1, 1, 1, 1]])
+
+def test_movenet_rejects_wrong_model(tmp_path):
+    m = _float_detector_model(tmp_path / "yolox.onnx")
     with pytest.raises(ModelError, match="yolox.onnx.*not a MoveNet"):
         MoveNetDetector(m)
     junk = tmp_path / "junk.onnx"
@@ -202,8 +216,9 @@ def test_iter_frames_kinds_and_errors(tmp_path):
     (folder / "f3.png").write_bytes(b"not a png")
     with pytest.raises(InputFormatError, match="f3.png.*cannot decode"):
         list(iter_frames(folder))
-    with pytest.raises(InputFormatError, match="unsupported input format '.xyz'"):
-        iter_frames(tmp_path / "a.xyz") if (tmp_path / "a.xyz").write_text("x") else None
+    (tmp_path / "a.xyz").write_text("x")
+    with pytest.raises(InputFormatError, match="a.xyz: unsupported input format '.xyz'"):
+        iter_frames(tmp_path / "a.xyz")
     with pytest.raises(InputFormatError, match="input not found"):
         iter_frames(tmp_path / "missing.mp4")
     vid = tmp_path / "v.avi"
@@ -232,7 +247,6 @@ def test_detect_command_writes_observations(tmp_path, monkeypatch):
     mdir = tmp_path / "models"
     mdir.mkdir()
     rows = _rows_640x480()
-    rows[:, 51:55] *= 1.0
     tiny_movenet(mdir / "movenet-multipose.onnx", rows)
     monkeypatch.setenv("RPFD_MODELS_DIR", str(mdir))
     folder = tmp_path / "in"
@@ -321,3 +335,18 @@ def test_perception_config_defaults_documented():
     for cls in (PerceptionConfig,):
         for name, f in cls.model_fields.items():
             assert f.description, f"perception.{name} has no description"
+
+
+def test_mcap_log_images_are_frames(tmp_path):
+    """The .mcap hook reads the camera images of an rpfd log (written here with rpfd's own logger)."""
+    from rpfd.daemon.config import LoggingConfig
+    from rpfd.mcaplog.writer import McapLogger
+
+    path = tmp_path / "log.mcap"
+    lg = McapLogger(LoggingConfig(directory=str(tmp_path)), path=path, blocking=True).start()
+    for i in range(3):
+        lg.log_image(int(i * 1e8), np.full((48, 64, 3), 60 * i, np.uint8), i)
+    lg.close()
+    frames = list(iter_frames(path))
+    assert len(frames) == 3 and frames[0].image.shape == (48, 64, 3)
+    assert [f.t for f in frames] == pytest.approx([0.0, 0.1, 0.2])

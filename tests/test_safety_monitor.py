@@ -113,8 +113,7 @@ def test_hardware_estop_mock_and_dingo():
 def test_hardware_estop_on_the_bus_and_not_before_configured():
     ch = f"rpfd-safety-{uuid.uuid4().hex[:8]}"
     with PumaEmulator(ch, (2, 3)) as emu:
-        drv = DingoDriver(DriverConfig(name="dingo", can={"interface": "virtual", "channel": ch},
-                                       status_poll_s=0.05, status_timeout_s=0.3))
+        drv = DingoDriver(DriverConfig(name="dingo", can={"interface": "virtual", "channel": ch}))
         mon = SafetyMonitor(SafetyConfig())
         try:
             # before connect: the status says not connected / not configured -> stop, nothing sent
@@ -123,19 +122,21 @@ def test_hardware_estop_on_the_bus_and_not_before_configured():
             assert d.stop and "motors not configured" in d.reasons and not emu.log
             drv.connect()
             t0 = time.monotonic()
-            for _ in range(25):
+            while time.monotonic() < t0 + 10:  # drive until the set point is through (ramping from zero)
                 t = time.monotonic()
                 mon.perception_update(t)
                 d = mon.tick(drv, t, Twist(0.5, 0, 0), t)
+                if not d.stop and emu.setpoints_rpm()[2] > 500:
+                    break
                 time.sleep(DT)
-            assert not d.stop and emu.setpoints_rpm()[2] > 0
+            assert not d.stop and emu.setpoints_rpm()[2] > 500
             emu.set_estop(True)
-            deadline = t0 + 10
+            deadline = time.monotonic() + 10
             while time.monotonic() < deadline:
                 t = time.monotonic()
                 mon.perception_update(t)
                 d = mon.tick(drv, t, Twist(0.5, 0, 0), t)
-                if d.stop:
+                if any("hardware e-stop" in r for r in d.reasons):
                     break
                 time.sleep(DT)
             assert d.stop and any("hardware e-stop" in r for r in d.reasons)
@@ -206,7 +207,7 @@ def test_non_finite_command_stops():
 twists = st.builds(Twist, st.floats(-50, 50), st.floats(-50, 50), st.floats(-50, 50))
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(st.lists(twists, min_size=1, max_size=40), st.sampled_from(["diff", "holonomic"]))
 def test_limits_never_exceeded(cmds, base):
     cfg = SafetyConfig()

@@ -61,3 +61,21 @@ def test_frame_drop_gives_longer_steps():
     assert 60 < len(seq.frames) < 95
     assert dt.max() >= 0.2 - 1e-9 and dt.min() > 0.09
     assert len(seq.truth) == len(seq.frames) == len(seq.robot_poses)
+
+
+def test_scenario_file(tmp_path, capsys):
+    sc = tmp_path / "s.yaml"
+    sc.write_text("name: mine\nduration: 2\nobstacles: [{x1: 1.0, y1: 0.5, x2: 1.0, y2: -0.5, height: 0.3}]\n"
+                  "people:\n  - role: target\n    waypoints: [[2.5, 0.0], [3.0, 1.0]]\n")
+    o = tmp_path / "o.jsonl"
+    assert main(["simulate-observations", "--scenario", str(sc), "-o", str(o)]) == 0
+    _, frames, r = read_observations(o)
+    assert len(frames) == 21 and r.header.extra["preset"] == "mine"
+    capsys.readouterr()
+    sc.write_text("people:\n  - role: target\n    waypoints: [[1, 0]]\n    sped: 2\n")
+    assert main(["simulate-observations", "--scenario", str(sc), "-o", str(o)]) != 0
+    assert "people.0.sped: unknown key" in capsys.readouterr().err
+    sc.write_text("people: [\n")
+    assert main(["simulate-observations", "--scenario", str(sc), "-o", str(o)]) != 0
+    assert f"{sc}:" in capsys.readouterr().err
+    assert main(["simulate-observations", "--scenario", str(sc), "--preset", "dingo-pl", "-o", str(o)]) != 0

@@ -107,11 +107,22 @@ def test_keypoints_project_through_camera():
     # The box bottom is the sole on the ground (Hoiem): the ground point under the person projects there.
     gx, gy = world_to_base(np.array([st.x, st.y, 0.0]), robot)[:2]
     v_ground = DINGO.project_base(np.array([gx, gy, 0.0]))[1]
-    # (the toes of a person facing the camera reach a few px lower; the raster is 2 px)
-    assert v_ground - 1.0 <= det.box[3] <= v_ground + 6.0
+    # (the toes of a person facing the camera reach 0.11 H nearer: a few px lower)
+    v_toe = DINGO.project_base(np.array([gx - 0.11 * 1.75 * math.cos(robot.yaw), gy, 0.0]))[1]
+    assert v_ground < det.box[3] <= v_toe + 0.5
     # Box width close to the body width (eq. 6 assumption, w = fx W / z).
     z = DINGO.ground_point_cam(gx, gy, 0.53 * 1.75)[2]
     assert det.width == pytest.approx(DINGO.fx * 0.52 / z, rel=0.15)
+
+
+def test_box_bottom_is_nearest_sole_exactly():
+    """Unoccluded boxes are exact polygon extents: side-on, the bottom is the nearer foot's sole."""
+    for cam in (DINGO, CameraConfig(position=(0, 0, 1.0), pitch_deg=0.0).model()):
+        for x in (2.0, 3.0, 5.0):
+            p = _person(x, 0.0, heading=math.pi / 2)
+            det = render_frame(cam, Pose2D(), [p], 0.0, np.random.default_rng(0), RenderNoise.none()).frame.detections[0]
+            v_sole = cam.project_base(np.array([x - 0.05 * p.shape.stature, 0.0, 0.0]))[1]
+            assert det.box[3] == pytest.approx(v_sole, abs=0.05)
 
 
 def test_side_on_person_is_narrower():
@@ -208,6 +219,20 @@ def test_pl_covers_range_and_legs_only(pl):
     assert legs_only >= 20
 
 
+def test_far_start_preset_and_body_truth():
+    seq = generate(PRESETS["dingo-far-start"], 2)
+    start = [g.target.range for g in seq.truth[:45]]
+    assert min(start) > 5.0  # stands far for the first seconds
+    assert min(g.target.range for g in seq.truth if g.target) < 1.2
+    g0 = seq.truth[0].target
+    assert g0.stature == seq.people[0].shape.stature and g0.width == seq.people[0].shape.width
+    assert g0.prior == pytest.approx(B.joint_heights(g0.stature))
+    # The true prior is what the rendered skeleton shows: neck (mean shoulder) height above the ankle.
+    kp = B.skeleton(0, 0, 0, seq.people[0].shape, 0.0, 0.0)
+    neck = kp[[KP["left_shoulder"], KP["right_shoulder"]], 2].mean() - kp[KP["left_ankle"], 2]
+    assert g0.prior["neck"] == pytest.approx(neck, abs=1e-9)
+
+
 def test_chest_preset_hips_at_camera_height():
     seq = generate(PRESETS["chest-close"], 0)
     close = [(fr, g) for fr, g in zip(seq.frames, seq.truth) if g.target.range < 0.8 and g.target.detection_index is not None]
@@ -227,17 +252,17 @@ def test_occlusions_happen():
             runs.append(cur / seq.config.fps)
             cur = 0
     assert any(0.5 <= r <= 2.5 for r in runs), runs
-    crowd = generate(PRESETS["crowd-occlusion"], 0)
+    crowd = generate(PRESETS["crowd-occlusion"].model_copy(update={"duration": 15.0}), 0)
     partly = [g.target.visible_fraction for g in crowd.truth if g.target is not None]
     assert min(partly) < 0.5
 
 
 def test_reenter_and_lookalike():
-    seq = generate(PRESETS["ident-reenter"], 0)
+    seq = generate(PRESETS["ident-reenter"].model_copy(update={"duration": 32.0}), 0)
     seen = [g.target is not None for g in seq.truth]
     changes = sum(1 for a, b in zip(seen, seen[1:]) if a != b)
     assert changes >= 4  # leaves and comes back twice
-    la = generate(PRESETS["ident-lookalike"], 0)
+    la = generate(PRESETS["ident-lookalike"].model_copy(update={"duration": 20.0}), 0)
     feats = {0: [], 1: [], 2: []}
     for fr, g in zip(la.frames, la.truth):
         for d, pid in zip(fr.detections, g.detection_ids):
@@ -285,3 +310,66 @@ def test_config_validation():
         ScenarioConfig(people=[{"role": "other", "waypoints": [[1, 0]]}])
     with pytest.raises(ValueError):
         ScenarioConfig(people=[{"role": "target", "waypoints": [[1, 0], [2, 0]], "dwell": [1.0]}])
+
+
+def test_keypoint_noise_matches_config():
+    noise = RenderNoise.none().model_copy(update={"kp_sigma_px": 2.0, "p_joint_miss": 0.1})
+    p = _person(3.0, 0.0)
+    rng = np.random.default_rng(11)
+    exact = render_frame(DINGO, Pose2D(), [p], 0.0, rng, RenderNoise.none()).views[0].joints_px
+    res, seen = [], 0
+    for _ in range(150):
+        kp = render_frame(DINGO, Pose2D(), [p], 0.0, rng, noise).frame.detections[0].keypoints
+        ok = kp[:, 2] > 0
+        seen += ok.sum()
+        res.append((kp[ok, :2] - exact[ok]).ravel())
+    res = np.concatenate(res)
+    assert np.std(res) == pytest.approx(2.0, rel=0.08)
+    assert abs(np.mean(res)) < 0.1
+    assert seen / (150 * 17) == pytest.approx(0.9, abs=0.02)
+
+
+def test_present_window():
+    shape = B.BodyShape(1.7, 0.5)
+    p = Person(0, shape, Walker(0, shape, [[3.0, 0.0]], present=(1.0, 2.0)), Appearance(random_unit(np.random.default_rng(0), 8)))
+    rng = np.random.default_rng(0)
+    seen = [bool(render_frame(DINGO, Pose2D(), [p], t, rng, RenderNoise.none()).frame.detections) for t in (0.5, 1.5, 2.5)]
+    assert seen == [False, True, False]
+
+
+def test_obstacle_hides_legs_and_cuts_box():
+    from rpfd.sim.render import Obstacle
+
+    chest = CameraConfig(position=(0, 0, 1.0), pitch_deg=0.0).model()
+    table = [Obstacle(x1=1.3, y1=1.0, x2=1.3, y2=-1.0, height=0.75)]
+    rng = np.random.default_rng(0)
+    # (side-on, so that the toes do not reach toward the camera)
+    behind = render_frame(chest, Pose2D(), [_person(2.2, 0.0, heading=math.pi / 2)], 0.0, rng, RenderNoise.none(),
+                          obstacles=table)
+    det = behind.frame.detections[0]
+    seen = det.keypoints[:, 2] > 0
+    assert not seen[[KP["left_knee"], KP["right_knee"], KP["left_ankle"], KP["right_ankle"]]].any()
+    assert seen[[KP["left_shoulder"], KP["left_hip"]]].all()
+    v_ground = chest.project_base(np.array([2.2, 0.0, 0.0]))[1]
+    v_table = chest.project_base(np.array([1.3, 0.0, 0.75]))[1]
+    assert det.box[3] == pytest.approx(v_table, abs=3)  # the box ends at the table's edge...
+    assert v_ground - det.box[3] > 40  # ...well above the feet
+    # The truth box keeps the feet (the nearer foot, 9 cm closer side-on, reaches ~8 px lower).
+    assert v_ground - 2 <= behind.views[0].full_box[3] <= v_ground + 12
+    # In front of the table nothing is hidden; a person beside it is not hidden either.
+    front = render_frame(chest, Pose2D(), [_person(1.0, 0.0)], 0.0, rng, RenderNoise.none(), obstacles=table)
+    assert front.views[0].visible_fraction == 1.0
+    short = [Obstacle(x1=1.3, y1=0.5, x2=1.3, y2=-0.5, height=0.75)]
+    side = render_frame(chest, Pose2D(), [_person(3.0, 2.0)], 0.0, rng, RenderNoise.none(), obstacles=short)
+    assert side.views[0].visible_fraction == 1.0
+
+
+def test_obstacle_presets():
+    for name, knee_free in (("chest-table", 100), ("dingo-crates", 200)):
+        seq = generate(PRESETS[name], 0)
+        legless = 0
+        for fr, g in zip(seq.frames, seq.truth):
+            if g.target is not None and g.target.detection_index is not None:
+                kp = fr.detections[g.target.detection_index].keypoints
+                legless += kp[[13, 14, 15, 16], 2].max() == 0 and kp[[11, 12], 2].max() > 0
+        assert legless > knee_free, (name, legless)

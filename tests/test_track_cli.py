@@ -148,6 +148,10 @@ def test_profile_camera_overrides_header(simulated, tmp_path, capsys):
     eb = [e.target for e in read_estimates(b) if e.target is not None]
     # A camera believed 21 cm higher puts the person elsewhere: the profile's camera was used.
     assert np.median([abs(x.x - y.x) for x, y in zip(ea, eb)]) > 0.1
+    other = tmp_path / "other.yaml"
+    other.write_text("camera:\n  width: 1280\n  height: 720\n")
+    assert main(["track", str(obs), "-o", str(tmp_path / "d.jsonl"), "--profile", str(other)]) != 0
+    assert "1280x720" in capsys.readouterr().err
     bad = tmp_path / "bad.yaml"
     bad.write_text("camera:\n  fx: -3\n")
     assert main(["track", str(obs), "-o", str(tmp_path / "c.jsonl"), "--profile", str(bad)]) != 0
@@ -162,3 +166,29 @@ def test_real_entry_point_no_traceback(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode != 0
     assert "Traceback" not in r.stderr and f"{p}:1" in r.stderr
+
+
+def test_track_frames_without_identifier_follows_named_then_nearest(tmp_path):
+    from rpfd.tracking import make_tracker
+    from rpfd.tracking.cli import track_frames
+
+    _, seq = _two_people(tmp_path, target_far=True)
+    est = list(track_frames(seq.frames, seq.camera, make_tracker("visible-joint", seq.camera, None), None))
+    assert len(est) == len(seq.frames)
+    late = [e.target for e in est[10:] if e.target is not None]
+    assert late and all(np.hypot(t.x - 3.0, t.y + 0.8) < 0.5 for t in late)  # the named (far) person
+    for fr in seq.frames:
+        fr.target = None
+    est = list(track_frames(seq.frames, seq.camera, make_tracker("visible-joint", seq.camera, None), None))
+    late = [e.target for e in est[10:] if e.target is not None]
+    assert late and all(np.hypot(t.x - 2.0, t.y - 0.6) < 0.5 for t in late)  # nearest ahead
+
+
+def test_output_must_not_overwrite_input(simulated, tmp_path, capsys):
+    _, obs, _ = simulated
+    copy = tmp_path / "o.jsonl"
+    copy.write_bytes(obs.read_bytes())
+    before = copy.read_bytes()
+    assert main(["track", str(copy), "-o", str(copy)]) != 0
+    assert "overwrite the input" in capsys.readouterr().err
+    assert copy.read_bytes() == before

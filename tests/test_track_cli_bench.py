@@ -22,3 +22,14 @@ def test_bench_tracking_table_and_bad_args(capsys):
     assert "single-joint" in out and "p95" in out
     assert main(["bench", "tracking", "--frames", "3"]) != 0
     assert "--frames" in capsys.readouterr().err
+
+
+def test_bench_tracking_accuracy_json(capsys):
+    assert main(["bench", "tracking", "--accuracy", "--presets", "chest-close", "--seeds", "0",
+                 "--methods", "visible-joint", "--json"]) == 0
+    (r,) = json.loads(capsys.readouterr().out)
+    assert r["preset"] == "chest-close" and r["method"] == "visible-joint"
+    o = r["overall"]
+    assert o["frames"] == 351 and 0 <= o["recall"] <= 1 and o["ale"] >= 0
+    assert set(r["bands"]) == {"0.5-1m", "1-1.5m", "1.5-3m", "3-6m"}
+    assert main(["bench", "tracking", "--accuracy", "--presets", "nope"]) != 0

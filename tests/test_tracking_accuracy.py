@@ -24,7 +24,9 @@ def test_visible_joint_dingo_pl_ale_and_recall(dingo_pl):
     assert s.total.ale <= 0.10
     assert s.total.recall >= 0.98
     for band, b in s.bands.items():
-        assert b.frames > 0 and b.ale <= 0.15, (band, b.ale)
+        # Beyond 3 m the error is mostly the prior model's scale (a 0.19 m camera sees the sole's
+        # ray almost flat), so the far band gets a looser bound than the near ones.
+        assert b.frames > 0 and b.ale <= (0.20 if band[0] >= 3.0 else 0.10), (band, b.ale)
     assert s.id_switches == 0
 
 

@@ -8,7 +8,7 @@ from rpfd.geometry import CameraModel
 from rpfd.tracking import make_tracker
 from rpfd.tracking.association import assign, iou, mahalanobis_costs
 from rpfd.tracking.synthetic import render_person
-from rpfd.types import Detection, FrameObservations
+from rpfd.types import FrameObservations
 
 DINGO = CameraModel(640, 480, 380, 380, 320, 240, (0, 0, 0.19), 0, -17.5, 0)
 CHEST = CameraModel(640, 480, 380, 380, 320, 240, (0, 0, 1.0), 0, 0.0, 0)
@@ -127,3 +127,35 @@ def test_chest_camera_close_person_keeps_one_track():
 def test_iou():
     assert iou(np.array([0, 0, 10, 10.0]), np.array([5, 0, 15, 10.0])) == 50 / 150
     assert iou(np.array([0, 0, 1, 1.0]), np.array([2, 2, 3, 3.0])) == 0.0
+
+
+def test_chest_camera_hips_only_and_cut_box_use_the_whole_edge_for_range():
+    """Close to a chest-height camera only the hips (at the camera's height: no range from them)
+    and the right edge of a box cut on the left are seen; the edge carries the range
+    (given the person's width: here the default M_W, as for a person never seen whole)."""
+    from rpfd.tracking.config import JointsConfig, TrackerConfig
+
+    ids: set = set()
+
+    def run_edge(cfg):
+        rng = np.random.default_rng(3)
+        ids.clear()
+        trk = make_tracker("visible-joint", CHEST, cfg)
+        errs = []
+        for k in range(40):
+            x, y = 0.62 - 0.003 * k, 0.3
+            d = render_person(CHEST, x, y, width=0.56, rng=rng, kp_sigma=2.0)
+            d.box[2] += rng.normal(0.0, 3.0)  # the whole edge is noisy, the cut one sits on the border
+            tracks = trk.update(FrameObservations(t=0.1 * k, detections=[d], image_size=(640, 480)))
+            o = trk.last_obs[0]
+            assert o.cut[0] and not o.cut[2] and not o.width_valid
+            mine = [t for t in tracks if t.detection_index == 0]
+            errs.append(math.hypot(mine[0].x - x, mine[0].y - y) if mine else 1.0)
+            ids.update(t.track_id for t in mine)
+        return float(np.mean(errs[-15:]))
+
+    with_edge = run_edge(TrackerConfig())
+    assert len(ids) == 1
+    without = run_edge(TrackerConfig(joints=JointsConfig(use_box_width=False)))
+    assert with_edge < 0.08
+    assert 2 * with_edge < without, (with_edge, without)

@@ -66,7 +66,7 @@ def test_disagreeing_pair_keeps_the_more_confident_side():
 def test_box_bottom_is_a_ground_cue_only_under_a_seen_ankle():
     pts = {"left_ankle": (245, 390, 0.9), "right_ankle": (255, 392, 0.9)}
     o = extract(det_with(pts, box=(200, 50, 300, 400)), SIZE, CFG)
-    assert o.valid[BOTTOM] and o.uv[BOTTOM, 1] == pytest.approx(400.0)
+    assert o.valid[BOTTOM] and o.uv[BOTTOM, 1] == pytest.approx(400.0 - CFG.bottom_offset_px)
     # No ankle: the bottom may be an occluder's edge.
     assert not extract(det_with({"left_knee": (245, 300, 0.9)}), SIZE, CFG).valid[BOTTOM]
     # Ankle far above the box bottom (legs hidden, box extended by something else).

@@ -25,7 +25,7 @@ def observations(stature, width, n, seed, kp_sigma=1.5, outliers=0.0, ranges=(0.
             continue
         if outliers and rng.random() < outliers:
             j = KP[str(rng.choice(["left_knee", "left_hip", "left_shoulder", "left_ankle"]))]
-            d.keypoints[j, :2] += rng.normal(0, 50, 2)
+            d.keypoints[j, 1] += 60.0  # a mis-detected joint, 60 px low
             d.keypoints[j + 1, :2] = d.keypoints[j, :2]
         o = extract(d, (640, 480), CFG.joints)
         if o.anchored:
@@ -102,7 +102,25 @@ def test_bounded_heights():
 
 
 def test_many_frames_beat_one_frame():
-    obs = observations(1.70, 0.5, 15, seed=4, kp_sigma=3.0)
-    many = np.abs(fit(obs).prior.heights - true_heights(1.70)).max()
-    singles = [np.abs(fit([o]).prior.heights - true_heights(1.70)).max() for o in obs[:8]]
+    obs = observations(1.85, 0.5, 15, seed=4, kp_sigma=3.0)
+    cfg = PriorConfig(stature_sigma_m=0.3)
+    many = np.abs(fit(obs, cfg).prior.heights - true_heights(1.85)).max()
+    singles = [np.abs(fit([o], cfg).prior.heights - true_heights(1.85)).max() for o in obs[:8]]
     assert many < np.median(singles)
+
+
+def test_window_keeps_close_views_when_the_person_walks_away():
+    from rpfd.tracking.prior import SampleWindow
+
+    cfg = PriorConfig(window=20, window_bands_m=(1.0, 2.0, 3.5), fit_frames=8)
+    win = SampleWindow(cfg)
+    close = observations(1.75, 0.5, 3, seed=6, ranges=(0.8, 1.0))
+    far = observations(1.75, 0.5, 40, seed=7, ranges=(4.0, 5.0))
+    for o in close:
+        win.add(o, 0.9)
+    for o in far:
+        win.add(o, 4.5)
+    assert len(win) == 3 + 5  # each of the 4 bands keeps 5 frames
+    sel = win.select(cfg.fit_frames)
+    assert len(sel) == 8 and sel[-1] is far[-1]
+    assert sum(any(o is c for c in close) for o in sel) == 3  # the close views all survive

@@ -170,3 +170,40 @@ def test_track_in_base_rotates_covariance():
     np.testing.assert_allclose(cov, np.diag([0.01, 0.04]), atol=1e-12)
     x, y, *_ = track_in_base(tr, None)
     assert (x, y) == (2.0, 1.0)
+
+
+def test_batched_fusion_equals_the_variable_length_update():
+    """The tracker's batched, padded update is exactly GatedUKF.update on the visible cues."""
+    import copy
+
+    from rpfd.tracking.joints import N_CUES, extract
+
+    trk = make_tracker("visible-joint", DINGO)
+    for f in frames_static(DINGO, (2.8, 0.2), 8, seed=5):
+        trk.update(f)
+    rng = np.random.default_rng(6)
+    d = render_person(DINGO, 2.85, 0.22, rng=rng, kp_sigma=2.0, drop=("left_knee", "right_knee"))
+    d.keypoints[11:13, 1] += 90.0  # hips far off: gated out
+    o = extract(d, (640, 480), trk.cfg.joints)
+    tr = trk.tracks[0]
+    trk._predict_measurements(tr, Pose2D())
+    ref = copy.deepcopy(tr.ukf)
+    P = tr.pred
+    js = np.flatnonzero(o.valid)
+    k = len(js)
+    z = np.concatenate([o.uv[js].ravel(), [o.width]])
+    zsig = np.concatenate([np.stack([P["u"][:, js], P["v"][:, js]], axis=-1).reshape(len(tr.sigmas), 2 * k),
+                           P["w"][:, None]], axis=1)
+    R = np.zeros((2 * k + 1, 2 * k + 1))
+    for i, j in enumerate(js):
+        Rb = P["G"][j] + o.lateral_extra_m[j] ** 2 * P["L"][j] + np.eye(2) * o.sigma_px[j] ** 2
+        R[2 * i:2 * i + 2, 2 * i:2 * i + 2] = Rb
+    pr = trk._prior(tr)
+    R[-1, -1] = (math.hypot(trk.noise.width_rel, pr.width_std / pr.width) * P["w"][0]) ** 2
+    acc = ref.update(z, tr.sigmas, zsig, R, k, trk.gate(2), trk.gate(1))
+    assert not acc[list(js).index(1)]  # the hips were rejected
+    n = trk._fuse([(tr, o, None)], Pose2D())[0]
+    assert n == int(acc.sum())
+    np.testing.assert_allclose(tr.ukf.x, ref.x, atol=1e-10)
+    np.testing.assert_allclose(tr.ukf.P, ref.P, atol=1e-12)
+    assert N_CUES == 6

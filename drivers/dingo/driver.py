@@ -49,6 +49,23 @@ _STEP_RETRY_S = 0.02  # re-send an unverified start-up step this often
 _CONFIG_TICK_S = 0.005  # worker period while configuring (start-up takes tens of ms, not seconds)
 
 
+class _Receiver(can.Listener):
+    """Notifier listener: frames to the driver's decoder, receive errors to its error state."""
+
+    def __init__(self, driver: "DingoDriver"):
+        self.driver = driver
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.driver._on_message(msg)
+
+    def on_error(self, exc: Exception) -> None:
+        # the bus failed under the notifier: report it (the wheels stop) and keep trying, gently
+        if not self.driver._stop_evt.is_set():
+            self.driver._bus_error = f"CAN receive failed on {self.driver.cfg.can.channel}: {exc}"
+            self.driver.counters["rx_errors"] += 1
+        time.sleep(0.05)
+
+
 @dataclass
 class _Step:
     name: str  # field whose read-back is checked
@@ -111,11 +128,12 @@ class DingoDriver(Driver):
         self._pose = Pose2D()
         self._odom_t = time.monotonic()
         self._connect_t = self._odom_t
+        self._last_direct = -1.0  # when command() last sent set points itself
         self.power_flag_t: float | None = None  # when a power flag was last seen on a configured motor
         self.counters: dict[str, int] = {
-            "rx": 0, "tx": 0, "tx_errors": 0, "bad_length": 0, "unknown_id": 0, "not_extended": 0,
+            "rx": 0, "rx_errors": 0, "tx": 0, "tx_errors": 0, "bad_length": 0, "unknown_id": 0, "not_extended": 0,
             "error_frame": 0, "remote_frame": 0, "foreign_device": 0, "requests_seen": 0, "garbage": 0,
-            "reconfigurations": 0, "power_flags": 0, "polls": 0, "odom_jumps": 0, "stream_ticks": 0,
+            "reconfigurations": 0, "power_flags": 0, "mode_lost": 0, "polls": 0, "odom_jumps": 0, "stream_ticks": 0,
         }
         self.last_sent_wheels = np.zeros(len(self.motors))  # set points of the last SPD_SET batch, rad/s
 
@@ -124,7 +142,7 @@ class DingoDriver(Driver):
         c = self.cfg.can
         kwargs: dict = {"interface": c.interface, "channel": c.channel}
         if c.interface == "slcan":
-            kwargs.update(bitrate=c.bitrate, tty_baudrate=c.tty_baudrate)
+            kwargs.update(bitrate=c.bitrate, tty_baudrate=c.tty_baudrate, sleep_after_open=c.slcan_settle_s)
         elif c.interface == "virtual":
             kwargs.update(receive_own_messages=False)
         try:
@@ -138,7 +156,8 @@ class DingoDriver(Driver):
             return False
         try:
             with self._tx_lock:
-                bus.send(can.Message(arbitration_id=arb_id, data=data, is_extended_id=True), timeout=0.01)
+                bus.send(can.Message(arbitration_id=arb_id, data=data, is_extended_id=True),
+                         timeout=self.cfg.can.send_timeout_s)
             self.counters["tx"] += 1
             return True
         except Exception as e:
@@ -171,6 +190,8 @@ class DingoDriver(Driver):
         if dec.is_request:
             self.counters["requests_seen"] += 1
             return
+        if self._bus_error and self._bus_error.startswith("CAN receive failed"):
+            self._bus_error = None  # frames flow again
         with self._lock:
             m.values[dec.field.name] = (dec.value, now)
             m.last_rx = now
@@ -179,12 +200,17 @@ class DingoDriver(Driver):
                 self.counters["power_flags"] += 1
                 self.power_flag_t = now
                 self._begin_configuration(now)
+            elif dec.field.name == "cmode" and dec.value != P.MODE_SPEED and m.configured:
+                # the motor left speed mode by itself (reset, brown-out without a power flag): redo
+                self.counters["mode_lost"] += 1
+                log.warning("dingo: motor %s left speed mode (mode %s), reconfiguring", m.cfg.name, dec.value)
+                self._begin_configuration(now)
 
     # ---- configuration ---------------------------------------------------------------------
     def _begin_configuration(self, now: float) -> None:
         if any(m.configured for m in self.motors):
             self.counters["reconfigurations"] += 1
-            log.warning("dingo: power flag seen, reconfiguring every motor")
+            log.warning("dingo: reconfiguring every motor")
         self._configured_evt.clear()
         self._hold.zero(now)
         for m in self.motors:
@@ -294,8 +320,10 @@ class DingoDriver(Driver):
                         self.counters["polls"] += 1
                     m.last_poll = now
             self._integrate_odometry(now)
-        # configured motors get set points (zero until all are configured); unconfigured ones nothing
+        # set points go out once any motor is configured: zeros to every motor until all are
         wheels = self._wheels_for(twist) if drivable else np.zeros(len(self.motors))
+        if drivable and now - self._last_direct < 0.9 / self.cfg.stream_hz:
+            return  # command() has just sent this set point: do not double the bus load
         if any(m.configured for m in self.motors):
             if self._send_wheels(wheels) and self._bus_error and self._bus_error.startswith("CAN send failed"):
                 self._bus_error = None
@@ -363,7 +391,7 @@ class DingoDriver(Driver):
             self._connect_t = time.monotonic()
             with self._lock:
                 self._begin_configuration(self._connect_t)
-            self._notifier = can.Notifier(self._bus, [self._on_message], timeout=0.05)
+            self._notifier = can.Notifier(self._bus, [_Receiver(self)], timeout=0.05)
             self._connected = True
             self._stop_evt.clear()
             self._worker = threading.Thread(target=self._run, name="dingo-stream", daemon=True)
@@ -402,6 +430,7 @@ class DingoDriver(Driver):
             if drivable:  # send now; the worker keeps streaming it
                 if not self._send_wheels(self._wheels_for(twist)):
                     raise DriverError(self._bus_error or "dingo: CAN send failed")
+                self._last_direct = now
 
     def odometry(self) -> Odometry:
         with self._lock:

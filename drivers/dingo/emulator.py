@@ -16,6 +16,10 @@ Each emulated device
 - stops driving (set point 0) when its watchdog sees no set point or heartbeat for
   ``watchdog_s``, on SYSHALT (until SYSRESUME), and while any fault bit is set.
 
+:class:`SlcanPtyBridge` exposes a virtual channel as an SLCAN serial device (a pty), so
+the serial path (python-can ``slcan`` on ``/dev/ttycan0`` on the robot) runs against the
+emulator too. ``python -m drivers.dingo.emulator --pty /tmp/ttycan0`` runs both standalone.
+
 Test controls: :meth:`power_cycle`, :meth:`set_fault`, :meth:`set_estop` (bridge
 fault 8 on every device), :meth:`set_silent`. The emulator records every set point
 received (:attr:`log`) with the device's configuration at that instant.
@@ -23,11 +27,15 @@ received (:attr:`log`) with the device's configuration at that instant.
 
 from __future__ import annotations
 
+import argparse
 import math
+import os
+import select
 import threading
 import time
+import tty
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import can
 
@@ -275,3 +283,128 @@ class PumaEmulator:
                 if now >= next_status:
                     self._push_status()
                     next_status = max(next_status + self.status_period_s, now)
+
+
+class SlcanPtyBridge:
+    """An SLCAN (Lawicel ASCII) serial device on a pty, bridged to a python-can channel.
+
+    Host -> device: ``Tiiiiiiiildd..\r`` extended frames, ``tiiildd..\r`` standard frames go
+    onto the bus; ``O``, ``C``, ``L``, ``Sn``, ``V``... are acknowledged with ``\r``.
+    Device -> host: every bus frame is written as a ``T``/``t`` line.
+    """
+
+    def __init__(self, channel: str, interface: str = "virtual", link: str | None = None):
+        self.master, self._slave = os.openpty()
+        tty.setraw(self._slave)  # no echo, no CR/LF translation: SLCAN lines end in a bare CR
+        self.path = os.ttyname(self._slave)
+        self.link = link
+        if link:
+            if os.path.islink(link):
+                os.unlink(link)
+            os.symlink(self.path, link)
+        self._bus = can.Bus(interface=interface, channel=channel)
+        self._stop = threading.Event()
+        self.counters = {"to_bus": 0, "to_host": 0, "bad_lines": 0}
+        self._threads = [threading.Thread(target=self._host_to_bus, daemon=True),
+                         threading.Thread(target=self._bus_to_host, daemon=True)]
+        for t in self._threads:
+            t.start()
+
+    def _host_to_bus(self) -> None:
+        buf = b""
+        while not self._stop.is_set():
+            r, _, _ = select.select([self.master], [], [], 0.05)
+            if not r:
+                continue
+            try:
+                chunk = os.read(self.master, 4096)
+            except OSError:
+                break
+            buf += chunk
+            while b"\r" in buf:
+                line, buf = buf.split(b"\r", 1)
+                self._line(line.decode("ascii", "replace"))
+
+    def _line(self, line: str) -> None:
+        try:
+            if line[:1] == "T":
+                arb, dlc = int(line[1:9], 16), int(line[9])
+                msg = can.Message(arbitration_id=arb, data=bytes.fromhex(line[10:10 + 2 * dlc]), is_extended_id=True)
+            elif line[:1] == "t":
+                arb, dlc = int(line[1:4], 16), int(line[4])
+                msg = can.Message(arbitration_id=arb, data=bytes.fromhex(line[5:5 + 2 * dlc]), is_extended_id=False)
+            else:  # adapter commands: open, close, bitrate, version... all acknowledged
+                os.write(self.master, b"\r")
+                return
+        except (ValueError, IndexError):
+            self.counters["bad_lines"] += 1
+            os.write(self.master, b"\a")
+            return
+        self._bus.send(msg)
+        self.counters["to_bus"] += 1
+
+    def _bus_to_host(self) -> None:
+        while not self._stop.is_set():
+            try:
+                m = self._bus.recv(timeout=0.05)
+            except Exception:
+                break
+            if m is None:
+                continue
+            if m.is_extended_id:
+                line = f"T{m.arbitration_id:08X}{m.dlc:d}{bytes(m.data).hex().upper()}\r"
+            else:
+                line = f"t{m.arbitration_id:03X}{m.dlc:d}{bytes(m.data).hex().upper()}\r"
+            try:
+                os.write(self.master, line.encode())
+                self.counters["to_host"] += 1
+            except OSError:
+                break
+
+    def close(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=2.0)
+        self._bus.shutdown()
+        for fd in (self.master, self._slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        if self.link and os.path.islink(self.link):
+            os.unlink(self.link)
+
+    def __enter__(self) -> "SlcanPtyBridge":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run emulated Pumas until interrupted: on a virtual/socketcan channel, optionally behind a pty."""
+    p = argparse.ArgumentParser(prog="python -m drivers.dingo.emulator", description=__doc__.splitlines()[0])
+    p.add_argument("--model", choices=["dingo-d", "dingo-o"], default="dingo-d")
+    p.add_argument("--interface", default="virtual", help="python-can interface of the emulated bus")
+    p.add_argument("--channel", default="rpfd-emulator", help="channel of the emulated bus (e.g. vcan0)")
+    p.add_argument("--pty", metavar="LINK", help="also expose the bus as an SLCAN pty, symlinked at LINK")
+    a = p.parse_args(argv)
+    devices = (2, 3) if a.model == "dingo-d" else (2, 3, 4, 5)
+    emu = PumaEmulator(a.channel, devices, interface=a.interface).start()
+    bridge = SlcanPtyBridge(a.channel, a.interface, a.pty) if a.pty else None
+    print(f"emulating {a.model} Pumas {devices} on {a.interface}:{a.channel}"
+          + (f", SLCAN pty {bridge.path} -> {a.pty}" if bridge else ""), flush=True)
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if bridge:
+            bridge.close()
+        emu.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import math
 import os
 import tempfile
 import time
@@ -146,6 +147,14 @@ def bench_soak(profile_path: str, minutes: float, tmp: Path) -> dict:
     prof.logging.directory = str(tmp / "soak")
     prof.logging.rotate_mb = 200.0
     prof.logging.keep_files = 2  # the soak measures the process, not the disk
+    # People keep walking for the whole soak (their paths repeated): tracks are born and die throughout.
+    people = []
+    for spec in prof.sim.people:
+        n = max(1, int(math.ceil(minutes * 60.0 / 40.0)))
+        wp = list(spec.waypoints) * n
+        dwell = list(spec.dwell) * n if isinstance(spec.dwell, list) else spec.dwell
+        people.append(spec.model_copy(update={"waypoints": wp, "dwell": dwell}))
+    prof.sim.people = people
     samples: list[tuple[float, float]] = []
 
     async def sampler(loop):
@@ -160,7 +169,9 @@ def bench_soak(profile_path: str, minutes: float, tmp: Path) -> dict:
     t = np.asarray([s for s, _ in samples])
     warm = rss[t >= min(60.0, t[-1] / 2)]  # after the first simulated minute (imports, caches, first file)
     growth = (warm[-1] - warm[0]) / warm[0] * 100.0 if warm.size >= 2 else float("nan")
+    per_min = [round(float(m), 1) for s_, m in samples if abs(s_ / 60.0 - round(s_ / 60.0)) < 1e-6]
     return {"sim_minutes": minutes, "wall_s": round(time.monotonic() - t0, 1), "rss_mb_start": float(warm[0]),
+            "rss_mb_per_minute": per_min,
             "rss_mb_end": float(warm[-1]), "rss_mb_max": float(warm.max()), "growth_pct": float(growth),
             "samples": len(rss), "frames": res.summary["frames"], "sim": res.summary.get("sim")}
 
@@ -198,4 +209,9 @@ def run(args: argparse.Namespace) -> int:
         s = out["soak"]
         print(f"  soak: {s['sim_minutes']:.0f} simulated min in {s['wall_s']:.0f} s wall; RSS {s['rss_mb_start']:.1f} -> "
               f"{s['rss_mb_end']:.1f} MB (max {s['rss_mb_max']:.1f}), growth {s['growth_pct']:+.1f} %")
+        print(f"    RSS each simulated minute, MB: {s['rss_mb_per_minute']}")
+        sm = s.get("sim") or {}
+        if sm:
+            print(f"    following: mean distance error {sm['mean_distance_error_m']:.3f} m, "
+                  f"identity switches {sm['identity_switches']}")
     return 0

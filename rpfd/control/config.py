@@ -36,11 +36,22 @@ class ControllerConfig(Section):
                                         "fed forward (0 = pure feedback)")
     distance_deadband_m: float = Field(0.1, ge=0, description="distance errors within this are ignored, m, "
                                        "full beyond twice it (continuous): no hunting around d_f")
+    distance_settle_m: float = Field(0.02, ge=0, validate_default=True, description="once the robot moves to "
+                                     "close a distance error beyond distance_deadband_m, it closes it to within "
+                                     "this before it holds still again (hysteresis), m: it settles at d_f, not "
+                                     "at d_f + deadband")
     standing_speed_mps: float = Field(0.15, ge=0, description="person speeds below this count as standing, "
                                       "fed forward in full beyond twice it (continuous): estimate noise does "
                                       "not make the robot dither")
     max_linear_mps: float = Field(1.3, gt=0, description="linear speed limit |v|, m/s (Dingo 1.3)")
     max_linear_accel_mps2: float = Field(1.0, gt=0, description="linear acceleration limit, m/s^2 (Dingo 1.0)")
+    person_decel_mps2: float = Field(1.0, gt=0, description="hardest deceleration assumed of the person when "
+                                     "they stop, m/s^2: the robot keeps able to stop at follow_distance_m "
+                                     "from where the person would come to rest (harder = larger gap while "
+                                     "walking, a harder stop than assumed overshoots the follow distance)")
+    approach_decel_mps2: float = Field(0.9, gt=0, validate_default=True, description="deceleration the robot "
+                                       "plans that stop with, m/s^2 (<= max_linear_accel_mps2; the margin "
+                                       "below it absorbs tracking lag)")
     max_angular_rads: float = Field(4.0, gt=0, description="angular speed limit |w|, rad/s (Dingo 4.0)")
     max_angular_accel_rads2: float = Field(2.0, gt=0, description="angular acceleration limit, rad/s^2 (Dingo 2.0)")
     max_linear_jerk_mps3: float = Field(4.0, gt=0, description="linear jerk limit, m/s^3 (smoothness)")
@@ -72,6 +83,22 @@ class ControllerConfig(Section):
         r, f = info.data.get("max_range_m"), info.data.get("follow_distance_m")
         if r is not None and f is not None and r - v <= f:
             raise ValueError(f"max_range_m - range_hysteresis_m ({r - v:g}) must exceed follow_distance_m ({f})")
+        return v
+
+    @field_validator("distance_settle_m")
+    @classmethod
+    def _settle_in_band(cls, v: float, info: ValidationInfo) -> float:
+        b = info.data.get("distance_deadband_m")
+        if b is not None and v > b:
+            raise ValueError(f"must not exceed distance_deadband_m ({b})")
+        return v
+
+    @field_validator("approach_decel_mps2")
+    @classmethod
+    def _approach_decel(cls, v: float, info: ValidationInfo) -> float:
+        a = info.data.get("max_linear_accel_mps2")
+        if a is not None and v > a:
+            raise ValueError(f"must not exceed max_linear_accel_mps2 ({a})")
         return v
 
     @field_validator("lost_decel_mps2")

@@ -100,6 +100,12 @@ class ControllerInfo:
     target_age_s: float | None = None
 
 
+import os
+_EXP = dict(a=float(os.environ.get("EXP_ALPHA", 0)), t=float(os.environ.get("EXP_TAU", 0.05)), w=float(os.environ.get("EXP_WHEEL", 0.05)), acc=float(os.environ.get("EXP_ACC", 1)))
+_EXP_ALPHA, _EXP_WHEEL, _EXP_ACC = _EXP["a"], _EXP["w"], _EXP["acc"]
+_BRAKE_TAU_S = _EXP["t"]  # tracking time constant while the braking profile limits the speed, s
+
+
 class _JerkLimited:
     """Velocity tracker with acceleration and jerk limits (vector or scalar axis)."""
 
@@ -112,17 +118,21 @@ class _JerkLimited:
         self.a[:] = 0.0
 
     def step(self, v_des: np.ndarray, dt: float, tau: float, a_max: float, j_max: float,
-             v_max: float) -> np.ndarray:
+             v_max: float, a_ff: np.ndarray | None = None) -> np.ndarray:
         if dt <= 0.0:
             return self.v.copy()
         dv = v_des - self.v
         n = float(np.linalg.norm(dv))
-        # |a| <= sqrt(2 j |dv|): the acceleration can fade to zero, within the jerk limit, by the set point;
-        # |a| >= a_floor near it, so the set point is reached in finite time instead of exponentially
-        a_lim = min(a_max, math.sqrt(2.0 * j_max * n))
-        a_floor = min(0.1 * a_max, 0.5 * j_max * dt, n / dt)  # the last step lands exactly, within the jerk limit
-        mag = min(max(n / max(tau, dt), a_floor), a_lim)
-        a_des = dv * (mag / n) if n > 0 else np.zeros_like(dv)
+        if a_ff is not None:
+            # a moving set point (the braking profile): its own acceleration fed forward, the lag fed back
+            a_des = _clip_norm(a_ff + dv / max(tau, dt), a_max)
+        else:
+            # |a| <= sqrt(2 j |dv|): the acceleration can fade to zero, within the jerk limit, by the set point;
+            # |a| >= a_floor near it, so the set point is reached in finite time instead of exponentially
+            a_lim = min(a_max, math.sqrt(2.0 * j_max * n))
+            a_floor = min(0.1 * a_max, 0.5 * j_max * dt, n / dt)  # the last step lands exactly, within jerk
+            mag = min(max(n / max(tau, dt), a_floor), a_lim)
+            a_des = dv * (mag / n) if n > 0 else np.zeros_like(dv)
         da = _clip_norm(a_des - self.a, j_max * dt)
         self.a = _clip_norm(self.a + da, a_max)
         self.v = _clip_norm(self.v + self.a * dt, v_max)
@@ -155,6 +165,8 @@ class FollowController:
         self._stopped_since: float | None = None
         self._search_started: float | None = None
         self._lost = True
+        self._engaged = {"r": False, "t": False}  # distance-band hysteresis, radial and tangential
+        self._braking: np.ndarray | None = None  # braking profile's acceleration while it limits the speed
         self.info = ControllerInfo()
 
     # ---- target bookkeeping ------------------------------------------------------------------
@@ -189,6 +201,51 @@ class FollowController:
         v_base = pose.rotation().T @ self._v_odom
         return p, v_base, age
 
+    def _stop_point(self, pose: Pose2D) -> np.ndarray:
+        """Where the person would come to rest (base_link now) if they braked at ``person_decel_mps2`` from
+        the state of the last estimate: ``p_stop = p + v |v| / (2 a_p)`` (the estimate's own position, not the
+        extrapolated one: a person who started braking after the frame stops no nearer than this)."""
+        v = _soft_band_vec(self._v_odom, self.cfg.standing_speed_mps)
+        age = 0.0 if self._last_now is None or self._est_t is None else min(max(self._last_now - self._est_t, 0.0), self.cfg.prediction_horizon_s)
+        p = self._p_odom + _EXP_ALPHA * age * v + v * (float(np.linalg.norm(v)) / (2.0 * self.cfg.person_decel_mps2))
+        return np.array(pose.to_base(float(p[0]), float(p[1])))
+
+    def _brake_limit(self, gap: float, accel: float) -> tuple[float, float]:
+        """Largest speed toward the person's stop point from which the robot, braking at
+        ``approach_decel_mps2`` after its reaction time, stops ``gap`` m on (0 for gap <= 0), and the
+        acceleration of that profile as the robot rides it (for the tracker's feed-forward)::
+
+            v tau + v^2 / (2 a) <= gap  =>  v_lim = -a tau + sqrt((a tau)^2 + 2 a gap),   dv_lim/dt = -a v_lim / (v_lim + a tau)
+
+        ``accel`` = the robot's current acceleration toward the stop point (it must be undone first)."""
+        c = self.cfg
+        a = c.approach_decel_mps2
+        tau = self._brake_reaction_s(accel)
+        if gap <= 0.0:
+            return 0.0, 0.0
+        v = -a * tau + math.sqrt((a * tau) ** 2 + 2.0 * a * gap)
+        return v, -a * v / (v + a * tau)
+
+    def _brake_reaction_s(self, accel: float) -> float:
+        # the jerk-limited onset of the deceleration (from the current acceleration to -a: its equivalent dead
+        # time), the braking tracker's time constant, and as much again for the wheels' own speed loop
+        c = self.cfg
+        j = c.max_linear_jerk_mps3
+        a = c.approach_decel_mps2
+        return max(0.0, a + accel * _EXP_ACC) ** 2 / (2.0 * j * a) + _BRAKE_TAU_S + _EXP_WHEEL
+
+    def _band(self, key: str, e: float) -> float:
+        """Distance dead band with hysteresis: at rest errors within ``distance_deadband_m`` are ignored
+        (soft band, continuous); once an error beyond it is being closed, it is closed to within
+        ``distance_settle_m`` (then the wide band applies again)."""
+        c = self.cfg
+        if self._engaged[key]:
+            if abs(e) <= c.distance_settle_m:
+                self._engaged[key] = False
+        elif abs(e) > c.distance_deadband_m:
+            self._engaged[key] = True
+        return _soft_band(e, c.distance_settle_m if self._engaged[key] else c.distance_deadband_m)
+
     # ---- control laws --------------------------------------------------------------------------
     def _approach_limit(self, d: float) -> float:
         """Largest approach speed along the line of sight from which the robot stops before d_min."""
@@ -200,7 +257,8 @@ class FollowController:
             return 0.0
         return -a * tau + math.sqrt((a * tau) ** 2 + 2.0 * a * gap)
 
-    def _law_diff(self, p: np.ndarray, vp: np.ndarray, d: float, theta: float) -> tuple[np.ndarray, float, str]:
+    def _law_diff(self, p: np.ndarray, vp: np.ndarray, d: float, theta: float,
+                  p_stop: np.ndarray) -> tuple[np.ndarray, float, str]:
         c = self.cfg
         vp = _soft_band_vec(vp, c.standing_speed_mps)
         x, y = float(p[0]), float(p[1])
@@ -213,7 +271,14 @@ class FollowController:
         cg = math.cos(min(gate, math.pi))
         g = max(0.0, (math.cos(e_th) - cg) / (1.0 - cg)) if abs(e_th) < gate else 0.0
         v_radial_person = (x * vp[0] + y * vp[1]) / d
-        v = g * (c.k_distance * _soft_band(d - c.follow_distance_m, c.distance_deadband_m) + f * v_radial_person)
+        v = g * (c.k_distance * self._band("r", d - c.follow_distance_m) + f * v_radial_person)
+        # brake in time for a stopping person: the approach to their stop point obeys the braking profile
+        ds = float(np.hypot(p_stop[0], p_stop[1]))
+        cs = float(p_stop[0]) / ds if ds > 1e-6 else 1.0
+        if cs > 1e-3:
+            v_brake, a_brake = self._brake_limit(ds - c.follow_distance_m, float(self._lin.a[0]) * cs)
+            if v_brake / cs < v:
+                v, self._braking = v_brake / cs, np.array([a_brake / cs, 0.0])
         mode = "following"
         cos_th = math.cos(theta)
         if d < c.min_distance_m:
@@ -229,7 +294,8 @@ class FollowController:
         v = max(v, -c.max_reverse_mps)
         return np.array([v, 0.0]), w, mode
 
-    def _law_holo(self, p: np.ndarray, vp: np.ndarray, d: float, theta: float) -> tuple[np.ndarray, float, str]:
+    def _law_holo(self, p: np.ndarray, vp: np.ndarray, d: float, theta: float,
+                  p_stop: np.ndarray) -> tuple[np.ndarray, float, str]:
         c = self.cfg
         vp = _soft_band_vec(vp, c.standing_speed_mps)
         x, y = float(p[0]), float(p[1])
@@ -240,9 +306,17 @@ class FollowController:
         u_r = p / d
         u_t = np.array([-u_r[1], u_r[0]])
         e = p - c.follow_distance_m * np.array([math.cos(beta), math.sin(beta)])
-        e_r = _soft_band(float(e @ u_r), c.distance_deadband_m)
-        e_t = _soft_band(float(e @ u_t), c.distance_deadband_m)
+        e_r = self._band("r", float(e @ u_r))
+        e_t = self._band("t", float(e @ u_t))
         v = (c.k_distance * e_r) * u_r + (c.k_lateral * e_t) * u_t + f * vp
+        # brake in time for a stopping person: the speed toward their stop point obeys the braking profile
+        ds = float(np.hypot(p_stop[0], p_stop[1]))
+        if ds > 1e-6:
+            u_s = p_stop / ds
+            v_brake, a_brake = self._brake_limit(ds - c.follow_distance_m, float(self._lin.a @ u_s))
+            excess = float(v @ u_s) - v_brake
+            if excess > 0.0:
+                v, self._braking = v - excess * u_s, a_brake * u_s
         # split into approach (along u_r) and the rest; the approach obeys the minimum distance
         v_app = float(v @ u_r)
         v_rest = v - v_app * u_r
@@ -281,6 +355,7 @@ class FollowController:
         lin_max, a_lin, j_lin = c.max_linear_mps, c.max_linear_accel_mps2, c.max_linear_jerk_mps3
         ang_max, a_ang, j_ang = c.max_angular_rads, c.max_angular_accel_rads2, c.max_angular_jerk_rads3
         tau = c.response_time_s
+        a_ff = None
         info = ControllerInfo()
         if found:
             p, vp, age = self._predicted(now, pose)
@@ -294,20 +369,26 @@ class FollowController:
                 self._out_of_range = False
             elif d > c.max_range_m:
                 self._out_of_range = True
+            self._braking = None
             if d < 1e-3:
                 v_des, w_des, mode = np.zeros(2), 0.0, "too_close"
             elif self._out_of_range:
                 v_des, w_des, mode = np.zeros(2), 0.0, "out_of_range"
                 a_lin, a_ang = c.lost_decel_mps2, min(a_ang, c.max_angular_accel_rads2)
             elif self.base == "holonomic":
-                v_des, w_des, mode = self._law_holo(p, vp, d, theta)
+                v_des, w_des, mode = self._law_holo(p, vp, d, theta, self._stop_point(pose))
             else:
-                v_des, w_des, mode = self._law_diff(p, vp, d, theta)
-            if mode == "too_close":
-                j_lin = 1e9  # braking close to the person is not worth smoothing (turning still is)
+                v_des, w_des, mode = self._law_diff(p, vp, d, theta, self._stop_point(pose))
+            if self._braking is not None and mode == "following":
+                # riding the braking profile: track it closely (still acceleration- and jerk-limited)
+                tau, a_ff = min(tau, _BRAKE_TAU_S), self._braking
+            if mode == "too_close" and d > 1e-3 and float(self._lin.v @ (p / d)) > 0.01:
+                # still closing in on a person inside min_distance: brake now, smoothness comes second
+                j_lin = 1e9
                 tau = min(tau, 0.05)
         else:
             self._lost = True
+            self._engaged = {"r": False, "t": False}
             v_des, w_des, mode = np.zeros(2), 0.0, "lost"
             a_lin = c.lost_decel_mps2
             moving = float(np.linalg.norm(self._lin.v)) > 0.01 or abs(float(self._ang.v[0])) > 0.01
@@ -332,7 +413,9 @@ class FollowController:
             v_des = np.array([float(v_des[0]), 0.0])
         v_des = _clip_norm(np.asarray(v_des, dtype=float), lin_max)
         w_des = float(np.clip(w_des, -ang_max, ang_max))
-        v = self._lin.step(v_des, dt, tau, a_lin, j_lin, lin_max)
+        if a_ff is not None and self.base != "holonomic":
+            a_ff = np.array([float(a_ff[0]), 0.0])
+        v = self._lin.step(v_des, dt, tau, a_lin, j_lin, lin_max, a_ff)
         w = self._ang.step(np.array([w_des]), dt, tau, a_ang, j_ang, ang_max)
         info.mode, info.desired = mode, Twist(float(v_des[0]), float(v_des[1]), w_des)
         self.info = info

@@ -15,7 +15,8 @@ Scenarios (the person starts ``follow_distance_m`` ahead of the robot, facing aw
 
 Metrics: RMS distance error (all samples with the person seen), overshoot (how much
 closer than the follow distance the robot got before the person first walked toward
-it), RMS and peak jerk of the sent linear and angular velocities, minimum
+it), settled error (mean distance over the last second minus the follow distance,
+signed: < 0 = closer; the person has been standing for seconds by then), RMS and peak jerk of the sent linear and angular velocities, minimum
 distance reached, peak speed and acceleration sent.
 """
 
@@ -37,24 +38,17 @@ SCENARIOS = ("straight", "turning", "stop_and_go", "walk_back")
 
 
 def _speed_profile(t: float, segments: list[tuple[float, float]], accel: float = 1.0) -> float:
-    """Walking speed at t for piecewise-constant targets [(t_start, speed)], reached at ``accel``."""
-    v = 0.0
-    t_prev = 0.0
-    for t0, target in segments:
-        if t <= t0:
-            break
-        t_prev = t0
-    # integrate exactly enough: the speed ramps toward each target in turn
+    """Walking speed at t: from ``t_start`` of each ``(t_start, speed)`` segment the speed ramps toward
+    that segment's speed at ``accel`` (m/s^2), starting from 0 at t = 0."""
     v, tt = 0.0, 0.0
     for i, (t0, target) in enumerate(segments):
-        t1 = segments[i + 1][0] if i + 1 < len(segments) else math.inf
         if t < t0:
             break
+        t1 = segments[i + 1][0] if i + 1 < len(segments) else math.inf
         span = min(t, t1) - max(t0, tt)
         dv = target - v
         v += math.copysign(min(abs(dv), accel * max(span, 0.0)), dv)
         tt = min(t, t1)
-    del t_prev
     return v
 
 
@@ -128,9 +122,11 @@ class SimResult:
         # overshoot: until the person first walks toward the robot (after that, closeness is theirs)
         first_app = int(np.argmax(self.approaching)) if np.any(self.approaching) else len(self.t)
         over = self.follow_distance - self.distance[:first_app] if first_app else np.zeros(1)
+        last = self.t >= self.t[-1] - 1.0
         return {
             "rms_distance_error_m": float(np.sqrt(np.mean(err**2))) if err.size else float("nan"),
             "overshoot_m": float(max(0.0, over.max())),
+            "settled_error_m": float(np.mean(self.distance[last]) - self.follow_distance),
             "min_distance_m": float(self.distance.min()),
             "rms_jerk_mps3": float(np.sqrt(np.mean(jerk_lin**2))),
             "max_jerk_mps3": float(jerk_lin.max()),

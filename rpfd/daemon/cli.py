@@ -71,7 +71,7 @@ def format_summary(s: dict) -> str:
     lines = [f"rpfd run: {s['reason']} after {s['clock_s']:.1f} s ({s['wall_s']:.1f} s wall), exit {s['exit_code']}",
              f"  frames {s['frames']} (dropped {s['frames_dropped']}), control ticks {s['control_ticks']} "
              f"(stopped {s['stop_ticks']})"]
-    if "latency_p50_ms" in s:
+    if "latency_p50_ms" in s and s.get("clock") == "wall":  # on the simulated clock processing takes no time
         lines.append(f"  frame-to-command latency p50 {s['latency_p50_ms']:.1f} ms, p99 {s['latency_p99_ms']:.1f} ms")
     sim = s.get("sim")
     if sim:
@@ -99,7 +99,18 @@ def run(args: argparse.Namespace) -> int:
     prof, text, _ = resolve_profile(args.profile)
     apply_overrides(prof, args)
     virtual = prof.source.kind == "sim" and not prof.sim.realtime
+    from drivers.base import DriverError
+    from rpfd.daemon.pipeline import EXIT_DRIVER, EXIT_SOURCE
+    from rpfd.sources.base import SourceError
+
     daemon = Daemon(prof, profile_text=text, virtual_clock=virtual)
-    result = clock.run(daemon.run(), virtual=virtual)
+    try:
+        result = clock.run(daemon.run(), virtual=virtual)
+    except DriverError as e:  # the wheels could not be brought up: systemd retries (Restart=on-failure)
+        print(f"rpfd run: error: {e}", file=sys.stderr)
+        return EXIT_DRIVER
+    except SourceError as e:
+        print(f"rpfd run: error: {e}", file=sys.stderr)
+        return EXIT_SOURCE
     print(json.dumps(result.summary, indent=2) if args.json else format_summary(result.summary))
     return result.exit_code

@@ -77,6 +77,8 @@ class DaemonConfig(Section):
     control_hz: float = Field(30.0, gt=0, le=200, description="control loop rate on the latest estimate, Hz")
     queue_size: int = Field(1, ge=1, le=16, description="bounded queues between stages; the oldest frame is "
                             "dropped when full (latency beats throughput)")
+    tick_on_estimate: bool = Field(True, description="also run a control tick as soon as a new estimate is ready "
+                                   "(frame-to-command latency = processing time, not up to one control period more)")
     inference_threads: int = Field(1, ge=1, le=8, description="executor threads for model inference")
     diagnostics_hz: float = Field(1.0, gt=0, le=50, description="health/diagnostics publication rate, Hz")
     on_driver_error: Literal["exit", "recover"] = Field(

@@ -69,6 +69,7 @@ class Daemon:
         self.estimate_latencies: deque = deque(maxlen=100_000)  # recent frame arrival -> estimate ready, s
         self.world = None
         self._stop = asyncio.Event()
+        self._new_estimate = asyncio.Event()
         self._stopping = False
         self.exit_code, self.reason = EXIT_OK, "finished"
         self.signal_time: float | None = None  # time.monotonic() of SIGTERM/SIGINT
@@ -186,6 +187,7 @@ class Daemon:
                 return
             if frame is None:
                 if self.p.daemon.on_source_end == "stop":
+                    await self.frames.join()  # the frames already read are processed first
                     self.request_stop("source ended")
                     return
                 self.health.event(loop.time(), "source ended; waiting with the wheels stopped")
@@ -228,9 +230,11 @@ class Daemon:
             now = loop.time()
             self.latest = Estimate(target, frame.t, now)
             self.estimate_latencies.append(now - frame.t)
+            self._new_estimate.set()
             self.health.beat("frames", now, now - t_start)
             if self.world is not None:
                 self.world.judge(target, fo.t)
+            self.frames.task_done()
 
     async def _control_task(self, loop: asyncio.AbstractEventLoop) -> None:
         d = self.p.daemon
@@ -267,11 +271,23 @@ class Daemon:
             else:
                 error_since = None
             k += 1
-            nxt = t0 + k * period
-            if nxt < loop.time():  # fell behind: skip the missed ticks instead of bursting
-                k = int(math.ceil((loop.time() - t0) / period))
-                nxt = t0 + k * period
-            await asyncio.sleep(max(0.0, nxt - loop.time()))
+            # Next point of the fixed grid t0 + n * period (missed ones skipped, no burst after a stall);
+            # extra ticks on fresh estimates do not shift the grid.
+            nxt = t0 + (math.floor((loop.time() - t0) / period + 1e-6) + 1) * period
+            await self._wait_tick(loop, nxt, d.tick_on_estimate)
+
+    async def _wait_tick(self, loop: asyncio.AbstractEventLoop, nxt: float, on_estimate: bool) -> None:
+        """Sleep until the next fixed tick, or (tick_on_estimate) until a new estimate is ready."""
+        delay = max(0.0, nxt - loop.time())
+        if not on_estimate:
+            await asyncio.sleep(delay)
+            return
+        if not self._new_estimate.is_set():
+            try:
+                await asyncio.wait_for(self._new_estimate.wait(), delay)
+            except asyncio.TimeoutError:
+                pass
+        self._new_estimate.clear()
 
     async def _recover_driver(self, loop: asyncio.AbstractEventLoop) -> bool:
         d, drv = self.p.daemon, self.stages.driver
@@ -339,7 +355,7 @@ class Daemon:
     def summary(self, elapsed_clock: float, elapsed_wall: float) -> dict:
         lat = np.asarray(self.control.latencies, float) if hasattr(self, "control") else np.zeros(0)
         s: dict[str, Any] = {
-            "reason": self.reason, "exit_code": self.exit_code,
+            "reason": self.reason, "exit_code": self.exit_code, "clock": "simulated" if self.virtual else "wall",
             "clock_s": round(elapsed_clock, 3), "wall_s": round(elapsed_wall, 3),
             "frames": getattr(getattr(self, "frame_step", None), "frames", 0), "frames_dropped": self.frames.dropped,
             "control_ticks": getattr(getattr(self, "control", None), "ticks", 0),

@@ -204,6 +204,10 @@ def replay(log_path: str, out_path: str | Path, *, source: str = "detections", p
                 fo.odom = frame_pose.get(t_ns) or base.odometry().pose
             target = fstep.track(fo)
             latest = Estimate(target, t, t)
+            if profile.daemon.tick_on_estimate:  # as the live control loop does on a fresh estimate
+                od = base.odometry()
+                cstep.tick(t, latest, od)
+                rec.odometry(t, od)
             if target.found:
                 found += 1
                 if not target_ids or target_ids[-1] != target.track_id:

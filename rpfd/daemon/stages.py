@@ -13,7 +13,6 @@ synchronous steps the pipeline's tasks (and ``rpfd replay``) run.
 from __future__ import annotations
 
 import asyncio
-import math
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -33,6 +32,7 @@ class LatestQueue:
     def put(self, item: Any) -> None:
         while self._q.full():
             self._q.get_nowait()
+            self._q.task_done()  # a dropped frame counts as handled for join()
             self.dropped += 1
         self._q.put_nowait(item)
         self.put_count += 1
@@ -44,6 +44,13 @@ class LatestQueue:
 
     async def get(self) -> Any:
         return await self._q.get()
+
+    def task_done(self) -> None:
+        self._q.task_done()
+
+    async def join(self) -> None:
+        """Wait until every item put has been handled (task_done) or dropped."""
+        await self._q.join()
 
     def qsize(self) -> int:
         return self._q.qsize()
@@ -168,7 +175,3 @@ class ControlStep:
         driver_error = any(r.startswith("driver error") for r in d.reasons)
         self.recorder.command(now, d.twist, reason, latency)
         return ControlResult(d.twist, reason, latency, d.stop, driver_error)
-
-
-def finite_or_none(v: float | None) -> float | None:
-    return v if v is not None and math.isfinite(v) else None

@@ -52,7 +52,7 @@ class GestureConfig(Section):
 class AppearanceConfig(Section):
     """Online ridge-regression classifier of the target against the other people in view."""
 
-    ridge_lambda: float = Field(1.0, gt=0, description="ridge regularisation lambda of (X^T X + lambda I) w = X^T y")
+    ridge_lambda: float = Field(0.1, gt=0, description="ridge regularisation lambda of (X^T X + lambda I) w = X^T y")
     short_term: int = Field(32, ge=1, description="short-term memory: newest samples kept per class (FIFO)")
     long_term: int = Field(
         256, ge=0, description="long-term memory per class: samples evicted from the short-term memory kept by "
@@ -60,7 +60,7 @@ class AppearanceConfig(Section):
     initial_samples: int = Field(
         5, ge=1, description="target samples to collect in state 'training' before the classifier is trusted")
     learn_min_confidence: float = Field(
-        0.75, ge=0, le=1, description="learn from a frame only when the target confidence is at least this")
+        0.6, ge=0, le=1, description="learn from a frame only when the target confidence is at least this")
     max_overlap: float = Field(
         0.0, ge=0, lt=1, description="never learn from a frame where the target's box overlaps another person's "
         "box by more than this fraction of the smaller box (0 = any overlap blocks learning)")
@@ -88,6 +88,10 @@ class ReidConfig(Section):
         0.7, ge=0, le=1, description="a candidate whose confidence stays above this is accepted after "
         "accept_frames_strong frames wherever it appears (a re-entry far from where the target left)")
     accept_frames_strong: int = Field(3, ge=1, description="see strong_above")
+    inherit_s: float = Field(
+        0.5, ge=0, description="a new track appearing within gate_m of where a re-identification candidate's "
+        "track ended, at most this long before, continues that candidate's count of frames (a tracker "
+        "fragmenting a person's track does not restart the evidence), s")
     gate_m: float = Field(
         0.8, gt=0, description="motion gate: base radius around the target's predicted position, m")
     gate_growth_mps: float = Field(

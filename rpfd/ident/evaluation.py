@@ -290,10 +290,12 @@ def scenario(name: str, seed: int = 0, dim: int = 32) -> IdentScenario:
         hidden = {0: [(5.0, 5.5), (11.0, 12.0), (18.0, 20.0), (25.0, 26.5)]}
         return IdentScenario(name, people, d, 0, hidden=hidden)
     if name == "leave_return":
-        d = 40.0
+        # Each re-entry costs a few frames without a report (a new track must show the target's look
+        # on 2-5 frames); the target stays in view for 10-15 s between its two absences.
+        d = 50.0
         people = [
             _person(0, tgt_base, [[3.0, 0.0], [3.0, 5.0], [3.5, 0.5], [3.5, -5.0], [3.0, 0.0]], 0.8, d, "target",
-                    dwell=[0.0, 4.0, 2.0, 5.0, 0.0]),
+                    dwell=[0.0, 4.0, 8.0, 5.0, 0.0]),
             _person(1, bases[0], [[4.5, -1.0], [5.0, 1.0], [4.5, -1.0], [5.0, 1.0]], 0.4, d, dwell=2.0),
             # The look-alike walks in while the target is away.
             _person(2, look, [[3.2, -4.0], [3.0, 1.5], [3.2, -4.0]], 0.7, d, "lookalike", dwell=3.0,
@@ -438,3 +440,48 @@ def run_sequence(sequence, cfg: IdentificationConfig | None = None, method: str 
     truth = truth_records(sequence)
     return ScenarioRun(sequence.config.name, ests, truth, score_identity(ests, truth, reported_person=who),
                        list(ident.events), ms, who)
+
+
+def _identity_share(run: ScenarioRun) -> float:
+    seen = [i for i, g in enumerate(run.truth) if g["target"] is not None and g["target"]["box"] is not None]
+    return sum(run.reported_person[i] == 0 for i in seen) / max(len(seen), 1) if run.reported_person else float("nan")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python3 -m rpfd.ident.evaluation``: the figures of docs/identification.md."""
+    import argparse
+
+    from rpfd.profile import CameraConfig
+
+    ap = argparse.ArgumentParser(prog="python3 -m rpfd.ident.evaluation", description=main.__doc__)
+    ap.add_argument("--seeds", type=int, default=6, help="seeds 0..N-1 per oracle sequence (default 6)")
+    ap.add_argument("--pipeline-seeds", type=int, default=2,
+                    help="seeds per harness preset with the real tracker (default 2; 0 = skip)")
+    args = ap.parse_args(argv)
+    cam = CameraConfig().model()
+    print("| sequence | tracker | seeds | accuracy min / mean | identity min | longest on wrong person |")
+    print("|---|---|---|---|---|---|")
+    rows = [(n, "oracle + faults", [run_scenario(scenario(n, seed=s), cam, seed=s) for s in range(args.seeds)])
+            for n in SCENARIOS]
+    for n, kind, runs in rows:
+        acc = [r.score.accuracy for r in runs]
+        print(f"| {n} | {kind} | 0-{args.seeds - 1} | {min(acc):.3f} / {np.mean(acc):.3f} | "
+              f"{min(_identity_share(r) for r in runs):.3f} | {max(r.score.wrong_max_s for r in runs):.1f} s |",
+              flush=True)
+    if args.pipeline_seeds > 0:
+        from rpfd.sim.scenario import PRESETS, generate
+
+        for n in ("ident-crossing", "ident-lookalike", "ident-reenter"):
+            runs = [run_sequence(generate(PRESETS[n], seed=s)) for s in range(args.pipeline_seeds)]
+            acc = [r.score.accuracy for r in runs]
+            box = [score_identity(r.estimates, r.truth, box_px=50.0, reported_person=r.reported_person).accuracy
+                   for r in runs]
+            print(f"| {n} | rpfd.tracking | 0-{args.pipeline_seeds - 1} | {min(acc):.3f} / {np.mean(acc):.3f} "
+                  f"(50 px box: {min(box):.3f} / {np.mean(box):.3f}) | "
+                  f"{min(_identity_share(r) for r in runs):.3f} | {max(r.score.wrong_max_s for r in runs):.1f} s |",
+                  flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -48,6 +48,7 @@ vector is a positive sample, every other confirmed track's vector a negative.
 from __future__ import annotations
 
 import math
+import threading
 from collections import deque
 from dataclasses import dataclass
 from enum import Enum
@@ -119,6 +120,8 @@ class Identifier:
         self.gestures = GestureDetector(cfg.gesture)
         self.events: deque[IdentEvent] = deque(maxlen=1000)
         self._pending_id: int | None = None
+        # select()/reset() may come from another thread (a daemon command) while update() runs.
+        self._lock = threading.RLock()
         self.reset(_log=False)
 
     # -- public API -------------------------------------------------------------
@@ -139,10 +142,15 @@ class Identifier:
 
     def select(self, track_id: int) -> None:
         """Follow the track ``track_id`` from the next update on (waits until the track exists)."""
-        self._pending_id = int(track_id)
+        with self._lock:
+            self._pending_id = int(track_id)
 
     def reset(self, _log: bool = True) -> None:
         """Forget the target and its appearance model; back to ``initial``."""
+        with self._lock:
+            self._reset(_log)
+
+    def _reset(self, _log: bool) -> None:
         t_reset = getattr(self, "_t_last", None) or 0.0
         self._state = IdentState.INITIAL
         self._target: int | None = None
@@ -150,6 +158,8 @@ class Identifier:
         self._anchor: _Anchor | None = None
         self._streak: dict[int, int] = {}
         self._strong: dict[int, int] = {}  # consecutive frames above strong_above, per candidate
+        self._cand_pos: dict[int, tuple[float, float]] = {}  # last odom position of each candidate
+        self._dead: list[tuple[float, float, float, int, int]] = []  # (t, x, y, streak, strong) of ended ones
         self._switch_streak: dict[int, int] = {}
         self._suspect: int | None = None
         self._pending_id = None
@@ -164,7 +174,15 @@ class Identifier:
             self._event(t_reset, "reset", None)
 
     def update(self, frame: FrameObservations, tracks: list[Track]) -> TargetEstimate:
-        """One frame: choose/keep/re-identify the target; its estimate in base_link at ``frame.t``."""
+        """One frame: choose/keep/re-identify the target; its estimate in base_link at ``frame.t``.
+
+        The estimate's box is the followed track's (its last associated detection's while the
+        tracker coasts it); ``state`` and ``confidence`` are set on every output.
+        """
+        with self._lock:
+            return self._update(frame, tracks)
+
+    def _update(self, frame: FrameObservations, tracks: list[Track]) -> TargetEstimate:
         t = float(frame.t)
         pose = frame.odom if frame.odom is not None else Pose2D()
         by_id = {tr.track_id: tr for tr in tracks}
@@ -207,8 +225,7 @@ class Identifier:
         self._target = track.track_id
         self._state = IdentState.TRAINING
         self._conf = 1.0
-        self._streak.clear()
-        self._switch_streak.clear()
+        self._clear_candidates()
         self._suspect = None
         self._pending_box = None
         self._anchor = _Anchor(t, track.x, track.y, track.vx, track.vy)
@@ -332,10 +349,10 @@ class Identifier:
                 return switched
 
         observed = tr.detection_index is not None
-        if observed and not hidden and not (app is not None and app < rc.lost_below):
-            # The anchor of the motion gate follows the track only on clean sightings: behind a nearer
-            # person the tracker may swap identities, and a look that says "someone else" is such a
-            # swap; then the gate stays on the target's own predicted path.
+        if observed and not hidden and (app is None or app >= rc.accept_above):
+            # The anchor of the motion gate follows the track only on clean, confident sightings: behind
+            # a nearer person the tracker may swap identities, and a doubtful look may be such a swap;
+            # then the gate stays on the target's own predicted path.
             self._anchor = _Anchor(t, tr.x, tr.y, tr.vx, tr.vy)
         if observed and f is not None and not overlapped \
                 and self._conf >= self.cfg.appearance.learn_min_confidence:
@@ -360,7 +377,7 @@ class Identifier:
         rc = self.cfg.reid
         a_t = rc.no_feature_confidence if app is None else app
         cand = [(o, self.scores[o.track_id]) for o in others if o.track_id in self.scores]
-        alive = {o.track_id for o, _ in cand}
+        alive = {o.track_id for o in others}  # a frame without a look holds a streak, a dead track ends it
         for tid in list(self._switch_streak):
             if tid not in alive:
                 del self._switch_streak[tid]
@@ -375,6 +392,8 @@ class Identifier:
             # between overlapping tracks, or the tracker restarted the target's track nearby.
             _, in_gate = self._motion(t, o)
             need = rc.accept_frames_gated if in_gate else rc.accept_frames
+            if a >= rc.strong_above:
+                need = min(need, rc.accept_frames_strong)
             # Swap evidence: in the same frame the followed track looks like someone else and a track
             # inside the gate looks like the target - two observations agree, switch at once.
             swap = in_gate and app is not None and app < rc.lost_below and a - app >= 2.0 * rc.switch_margin
@@ -393,9 +412,15 @@ class Identifier:
         self._event(t, "lost", self._target, why)
         self._state = IdentState.LOST
         self._target = None
+        self._clear_candidates()
+        self._switch_streak.clear()
+
+    def _clear_candidates(self) -> None:
         self._streak.clear()
         self._strong.clear()
         self._switch_streak.clear()
+        self._cand_pos.clear()
+        self._dead.clear()
 
     def _adopt(self, t: float, tr: Track, conf: float, kind: str, detail: str) -> None:
         """The same person found on another track: keep the appearance model."""
@@ -403,8 +428,7 @@ class Identifier:
         self._state = IdentState.TRACKING if self.model.n_pos >= self.cfg.appearance.initial_samples \
             else IdentState.TRAINING
         self._conf = float(max(conf, self.cfg.reid.accept_above))
-        self._streak.clear()
-        self._switch_streak.clear()
+        self._clear_candidates()
         self._suspect = None
         self._anchor = _Anchor(t, tr.x, tr.y, tr.vx, tr.vy)
         self._event(t, kind, tr.track_id, detail)
@@ -415,11 +439,26 @@ class Identifier:
         have_model = self._trained()
         cands = [tr for tr in tracks if (tr.confirmed or rc.tentative_candidates) and tr.detection_index is not None
                  and (tr.track_id in self.scores or not have_model)]
-        alive = {tr.track_id for tr in cands}
-        for d in (self._streak, self._strong):
-            for tid in list(d):
-                if tid not in alive:
-                    del d[tid]
+        alive = {tr.track_id for tr in tracks}  # a frame without a look holds a streak, a dead track ends it
+        for tid in list(self._streak):
+            if tid not in alive:
+                # A tracker that fragments a person's track: remember the evidence where it ended.
+                if self._streak[tid] > 0 and tid in self._cand_pos:
+                    x, y = self._cand_pos[tid]
+                    self._dead.append((t, x, y, self._streak[tid], self._strong.get(tid, 0)))
+                self._streak.pop(tid, None)
+                self._strong.pop(tid, None)
+                self._cand_pos.pop(tid, None)
+        self._dead = [d for d in self._dead if t - d[0] <= rc.inherit_s]
+        for tr in cands:
+            if tr.track_id not in self._streak and self._dead:
+                # A new track where a candidate's track just ended continues its streak.
+                j = min(range(len(self._dead)), key=lambda i: math.hypot(tr.x - self._dead[i][1],
+                                                                          tr.y - self._dead[i][2]))
+                if math.hypot(tr.x - self._dead[j][1], tr.y - self._dead[j][2]) <= rc.gate_m:
+                    _, _, _, st, sg = self._dead.pop(j)
+                    self._streak[tr.track_id], self._strong[tr.track_id] = st, sg
+            self._cand_pos[tr.track_id] = (tr.x, tr.y)
         apps = [self.scores.get(tr.track_id) for tr in cands]
         best, best_score, best_app = None, -1.0, 0.0
         top = 0.0
@@ -430,8 +469,8 @@ class Identifier:
                 a_val = motion
             else:
                 a_val = float(a)
-                passes = a_val >= rc.accept_above
                 gated = in_gate and tr.track_id != self._suspect
+                passes = a_val >= rc.accept_above
                 need = rc.accept_frames_gated if gated else rc.accept_frames
             self._streak[tr.track_id] = self._streak.get(tr.track_id, 0) + 1 if passes else 0
             if a is not None:

@@ -2,12 +2,12 @@
 
 from rpfd.io.observations import (
     EstimateFrame, EstimateWriter, GroundTruth, GroundTruthWriter, ObservationReader, ObservationWriter,
-    TargetTruth, TrackOut, read_estimates, read_ground_truth, read_observations, write_estimates,
+    PersonTruth, TargetTruth, TrackOut, read_estimates, read_ground_truth, read_observations, write_estimates,
     write_ground_truth, write_observations,
 )
 
 __all__ = [
     "EstimateFrame", "EstimateWriter", "GroundTruth", "GroundTruthWriter", "ObservationReader",
-    "ObservationWriter", "TargetTruth", "TrackOut", "read_estimates", "read_ground_truth",
+    "ObservationWriter", "PersonTruth", "TargetTruth", "TrackOut", "read_estimates", "read_ground_truth",
     "read_observations", "write_estimates", "write_ground_truth", "write_observations",
 ]

@@ -26,7 +26,7 @@ from typing import IO, Any, Iterator
 import numpy as np
 from pydantic import ValidationError
 
-from rpfd.errors import InputFormatError
+from rpfd.errors import InputFormatError, RpfdError
 from rpfd.geometry import CameraModel
 from rpfd.types import Detection, FrameObservations, Pose2D, TargetEstimate
 
@@ -206,8 +206,9 @@ def parse_frame(d: dict, prev_t: float | None = None) -> FrameObservations:
     size = None
     if d.get("image_size") is not None:
         s = d["image_size"]
-        if isinstance(s, list) and len(s) == 2:
-            size = (int(_num(s[0], "image_size[0]", lo=1)), int(_num(s[1], "image_size[1]", lo=1)))
+        if not (isinstance(s, list) and len(s) == 2):
+            raise _FieldError("image_size", f"expected [width, height], got {json.dumps(s)[:40]}")
+        size = (int(_num(s[0], "image_size[0]", lo=1)), int(_num(s[1], "image_size[1]", lo=1)))
     return FrameObservations(t=t, detections=dets, odom=odom, target=target, image_size=size)
 
 
@@ -362,10 +363,21 @@ class _LineWriter:
                 raise InputFormatError(f"cannot write: {e.strerror}", path=self.path) from None
 
     def _line(self, obj: dict) -> None:
-        self._f.write(json.dumps(obj, separators=(",", ":"), allow_nan=False) + "\n")
+        text = json.dumps(obj, separators=(",", ":"), allow_nan=False) + "\n"
+        try:
+            self._f.write(text)
+        except BrokenPipeError:
+            raise  # the reader went away (``| head``): the CLI ends quietly
+        except OSError as e:  # disk full, I/O error...: one clear line, not a traceback
+            raise RpfdError(f"{self.path}: cannot write: {e.strerror or e}") from None
 
     def flush(self) -> None:
-        self._f.flush()
+        try:
+            self._f.flush()
+        except BrokenPipeError:
+            raise
+        except OSError as e:
+            raise RpfdError(f"{self.path}: cannot write: {e.strerror or e}") from None
 
     def close(self) -> None:
         if self._own:
@@ -385,10 +397,14 @@ class ObservationWriter(_LineWriter):
 
     def __init__(self, path: str | Path | IO[str], camera: CameraModel, extra: dict | None = None):
         super().__init__(path)
+        self._size = (camera.width, camera.height)
         self._line(header_to_json(camera, extra))
 
     def write(self, frame: FrameObservations) -> None:
-        self._line(frame_to_json(frame))
+        d = frame_to_json(frame)
+        if frame.image_size is not None and tuple(frame.image_size) != self._size:
+            d["image_size"] = [int(frame.image_size[0]), int(frame.image_size[1])]  # only when it differs
+        self._line(d)
 
 
 def write_observations(path: str | Path, camera: CameraModel, frames: list[FrameObservations],
@@ -409,6 +425,9 @@ class TargetTruth:
     box: np.ndarray | None = None
     visible_fraction: float | None = None  # share of the silhouette seen (in the image, not occluded)
     detection_index: int | None = None  # which detection of the frame is the target (simulator only)
+    stature: float | None = None  # true body height, m (simulator only)
+    width: float | None = None  # true body width with the arms, m (simulator only)
+    prior: dict[str, float] | None = None  # true M_J: neck/hip/knee heights above the ankle, m (simulator)
 
     @property
     def range(self) -> float:
@@ -423,6 +442,38 @@ class GroundTruth:
     target: TargetTruth | None
     robot: Pose2D | None = None  # true robot pose in odom (simulator)
     detection_ids: list[int] | None = None  # per detection: person id, -1 false positive (simulator)
+    people: list[PersonTruth] | None = None  # everyone in view, the target included (simulator)
+
+
+@dataclass
+class PersonTruth:
+    """One person in view at one frame (simulator truth for multi-person scoring), base_link."""
+
+    person_id: int
+    x: float
+    y: float
+    box: np.ndarray | None = None
+    visible_fraction: float | None = None
+    stature: float | None = None
+    width: float | None = None
+    prior: dict[str, float] | None = None
+
+
+def _body_json(d: dict, p) -> None:
+    """Add the true body (stature, width, prior model M_J above the ankle, eq. 1) to a truth entry."""
+    if p.stature is not None:
+        d["stature"] = _r(p.stature, 4)
+    if p.width is not None:
+        d["width"] = _r(p.width, 4)
+    if p.prior is not None:
+        d["prior"] = {k: _r(v, 4) for k, v in p.prior.items()}
+
+
+def _prior_parse(v: Any, fld: str) -> dict[str, float] | None:
+    if v is None:
+        return None
+    v = _obj(v, fld)
+    return {k: _num(_req(v, k, f"{fld}."), f"{fld}.{k}", lo=0) for k in ("neck", "hip", "knee")}
 
 
 def ground_truth_to_json(g: GroundTruth) -> dict:
@@ -434,11 +485,20 @@ def ground_truth_to_json(g: GroundTruth) -> dict:
             tt["visible"] = _r(g.target.visible_fraction, 4)
         if g.target.detection_index is not None:
             tt["detection_index"] = int(g.target.detection_index)
+        _body_json(tt, g.target)
         out["target"] = tt
     if g.robot is not None:
         out["robot"] = {"x": _r(g.robot.x, 6), "y": _r(g.robot.y, 6), "yaw": _r(g.robot.yaw, 7)}
     if g.detection_ids is not None:
         out["detection_ids"] = [int(i) for i in g.detection_ids]
+    if g.people is not None:
+        out["people"] = []
+        for p in g.people:
+            pd = {"id": int(p.person_id), "x": _r(p.x, 5), "y": _r(p.y, 5),
+                  "box": None if p.box is None else [_r(v, 2) for v in p.box],
+                  "visible": None if p.visible_fraction is None else _r(p.visible_fraction, 4)}
+            _body_json(pd, p)
+            out["people"].append(pd)
     return out
 
 
@@ -455,10 +515,33 @@ def parse_ground_truth(d: dict) -> GroundTruth:
             box=None if box is None else _box(box, "target.box"),
             visible_fraction=None if td.get("visible") is None else _num(td["visible"], "target.visible", lo=0, hi=1),
             detection_index=td.get("detection_index") if isinstance(td.get("detection_index"), int) else None,
+            stature=None if td.get("stature") is None else _num(td["stature"], "target.stature", lo=0),
+            width=None if td.get("width") is None else _num(td["width"], "target.width", lo=0),
+            prior=_prior_parse(td.get("prior"), "target.prior"),
         )
     robot = _pose(d["robot"], "robot") if d.get("robot") is not None else None
     ids = d.get("detection_ids")
-    return GroundTruth(t=t, target=tgt, robot=robot, detection_ids=list(ids) if isinstance(ids, list) else None)
+    people = None
+    if d.get("people") is not None:
+        if not isinstance(d["people"], list):
+            raise _FieldError("people", "expected a list")
+        people = []
+        for i, pd in enumerate(d["people"]):
+            pre = f"people[{i}]"
+            pd = _obj(pd, pre)
+            pid = _req(pd, "id", f"{pre}.")
+            if isinstance(pid, bool) or not isinstance(pid, int):
+                raise _FieldError(f"{pre}.id", f"expected an integer, got {json.dumps(pid)[:40]}")
+            box = pd.get("box")
+            people.append(PersonTruth(
+                pid, _num(_req(pd, "x", f"{pre}."), f"{pre}.x"), _num(_req(pd, "y", f"{pre}."), f"{pre}.y"),
+                None if box is None else _box(box, f"{pre}.box"),
+                None if pd.get("visible") is None else _num(pd["visible"], f"{pre}.visible", lo=0, hi=1),
+                None if pd.get("stature") is None else _num(pd["stature"], f"{pre}.stature", lo=0),
+                None if pd.get("width") is None else _num(pd["width"], f"{pre}.width", lo=0),
+                _prior_parse(pd.get("prior"), f"{pre}.prior")))
+    return GroundTruth(t=t, target=tgt, robot=robot, detection_ids=list(ids) if isinstance(ids, list) else None,
+                       people=people)
 
 
 class GroundTruthWriter(_LineWriter):
@@ -615,7 +698,7 @@ class EstimateWriter(_LineWriter):
 
     def write(self, e: EstimateFrame) -> None:
         self._line(estimate_to_json(e))
-        self._f.flush()
+        self.flush()
 
 
 def write_estimates(path: str | Path, estimates: list[EstimateFrame]) -> None:

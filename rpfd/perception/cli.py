@@ -2,8 +2,8 @@
 
 INPUT is a video file, an image or a folder of images (more kinds plug into
 :data:`FRAME_READERS`, e.g. MCAP logs: ``FRAME_READERS[".mcap"] = my_reader``).
-Writes ``rpfd.observations/1`` (REFERENCE.md section 3): a header with the
-profile's camera, its width/height set to the real frame size (intrinsics
+Writes ``rpfd.observations/1`` (REFERENCE.md section 3) with
+:class:`rpfd.io.observations.ObservationWriter`: a header with the profile's camera, its width/height set to the real frame size (intrinsics
 scaled by the same factor when the aspect ratio matches, else the principal
 point moved to the image centre), then one line per frame, flushed as it is
 written so that an interrupted run keeps every frame already processed.
@@ -12,8 +12,6 @@ written so that an interrupted run keeps every frame already processed.
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -26,7 +24,6 @@ from rpfd.errors import InputFormatError, RpfdError
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm"}
 VIDEO_SUFFIXES = {".avi", ".mp4", ".mkv", ".mov", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv", ".mjpeg"}
-FORMAT = "rpfd.observations/1"
 
 
 @dataclass
@@ -34,10 +31,31 @@ class InputFrame:
     t: float  # s, from the file (video position) or index / fps (images)
     image: np.ndarray  # BGR uint8
     name: str  # file name / frame label, for messages and overlays
+    odom: object | None = None  # rpfd.types.Pose2D when the input knows the robot pose (logs)
 
 
-# suffix -> function(path, fps) -> iterator of InputFrame. Extension point for other engineers (MCAP logs).
-FRAME_READERS: dict[str, Callable[[Path, float], Iterator[InputFrame]]] = {}
+def _iter_mcap(path: Path, fps: float) -> Iterator[InputFrame]:
+    """The logged camera images of an rpfd MCAP log (rpfd.sources.mcap_source), with the logged robot pose."""
+    try:
+        from rpfd.sources.mcap_source import McapSource
+    except ImportError as e:
+        raise InputFormatError(f"MCAP input needs rpfd.sources.mcap_source ({e})", path=str(path)) from None
+    src = McapSource(path, mode="frames")
+    src.open()  # SourceError (an RpfdError) names the file
+    try:
+        while True:
+            f = src.read()
+            if f is None:
+                break
+            if f.image is None:
+                continue
+            yield InputFrame(t=float(f.media_t), image=f.image, name=f"{path.name}#{f.index}", odom=f.odom)
+    finally:
+        src.close()
+
+
+# suffix -> function(path, fps) -> iterator of InputFrame: the extension point for more input kinds.
+FRAME_READERS: dict[str, Callable[[Path, float], Iterator[InputFrame]]] = {".mcap": _iter_mcap}
 
 
 def read_image(path: Path) -> np.ndarray:
@@ -144,54 +162,6 @@ def camera_for_frame(camera: dict, width: int, height: int) -> dict:
     return cam
 
 
-def _r(v: float, nd: int) -> float:
-    v = float(v)
-    return round(v, nd) if math.isfinite(v) else 0.0
-
-
-def detection_json(d) -> dict:
-    out = {"box": [_r(v, 2) for v in d.box], "score": _r(d.score, 4),
-           "keypoints": [[_r(u, 2), _r(v, 2), _r(c, 4)] for u, v, c in np.asarray(d.keypoints)]}
-    if d.feature is not None:
-        out["feature"] = [_r(v, 5) for v in np.asarray(d.feature)]
-    return out
-
-
-def frame_json(obs) -> dict:
-    out: dict = {"t": _r(obs.t, 6), "detections": [detection_json(d) for d in obs.detections]}
-    if obs.odom is not None:
-        out["odom"] = {"x": obs.odom.x, "y": obs.odom.y, "yaw": obs.odom.yaw}
-    if obs.target is not None:
-        out["target"] = int(obs.target)
-    return out
-
-
-class ObservationFileWriter:
-    """Writes ``rpfd.observations/1`` line by line, flushing each frame."""
-
-    def __init__(self, path: str | Path, header: dict):
-        self.path = Path(path)
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.f = open(self.path, "w", encoding="utf-8")
-        except OSError as e:
-            raise RpfdError(f"{self.path}: cannot write observations: {e.strerror}") from None
-        self._line(header)
-
-    def _line(self, obj: dict) -> None:
-        try:
-            self.f.write(json.dumps(obj, separators=(",", ":")) + "\n")
-            self.f.flush()
-        except OSError as e:
-            raise RpfdError(f"{self.path}: write failed: {e.strerror}") from None
-
-    def write(self, obs) -> None:
-        self._line(frame_json(obs))
-
-    def close(self) -> None:
-        self.f.close()
-
-
 # -- overlay output -------------------------------------------------------------
 
 class OverlayWriter:
@@ -244,6 +214,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from rpfd.geometry import CameraModel
+    from rpfd.io.observations import ObservationWriter
     from rpfd.perception.draw import draw_detections
     from rpfd.perception.pipeline import Perception
     from rpfd.profile import load_profile
@@ -255,7 +227,7 @@ def run(args: argparse.Namespace) -> int:
     if args.max_frames is not None:
         total = min(total, args.max_frames) if total else args.max_frames
     perception = Perception(profile.perception)
-    writer: ObservationFileWriter | None = None
+    writer: ObservationWriter | None = None
     overlay = OverlayWriter(Path(args.draw), src, args.fps) if args.draw else None
     n = people = 0
     try:
@@ -267,16 +239,15 @@ def run(args: argparse.Namespace) -> int:
                 if args.max_frames is not None and n >= args.max_frames:
                     break
                 obs = perception.process(fr.image, fr.t)
-                if writer is None:  # header needs the real frame size
+                obs.odom = fr.odom
+                if writer is None:  # the header needs the real frame size
                     h, w = fr.image.shape[:2]
-                    header = {
-                        "format": FORMAT, "keypoints": "coco17",
-                        "camera": camera_for_frame(profile.camera.model_dump(), w, h),
+                    camera = CameraModel.from_dict(camera_for_frame(profile.camera.model_dump(), w, h))
+                    writer = ObservationWriter(args.output, camera, extra={
                         "source": str(src), "detector": profile.perception.detector,
-                        "appearance": profile.perception.appearance.backend,
-                    }
-                    writer = ObservationFileWriter(args.output, header)
+                        "appearance": profile.perception.appearance.backend})
                 writer.write(obs)
+                writer.flush()  # an interrupted run keeps every frame already processed
                 if overlay is not None:
                     overlay.write(draw_detections(fr.image, obs.detections, label=f"{fr.name} t={fr.t:.2f}s"), fr.name)
                 n += 1

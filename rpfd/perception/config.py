@@ -57,7 +57,7 @@ class AppearanceConfig(Section):
 
     backend: Literal["hsv", "mobilenet", "hsv+mobilenet", "none"] = Field(
         "hsv", description="hsv = colour histograms (default, measured better on vtest.avi and ~20x cheaper); "
-                           "mobilenet = MobileNetV2 ImageNet embedding of each region (needs the weights "
+                           "mobilenet = MobileNetV2 ImageNet embedding of the person box (needs the weights "
                            "from `rpfd models fetch` and torch); hsv+mobilenet = both concatenated; none = no feature")
     hue_bins: int = Field(16, ge=4, le=90, description="hue bins of the H-S histogram")
     sat_bins: int = Field(4, ge=1, le=32, description="saturation bins of the H-S histogram")
@@ -77,8 +77,11 @@ class PerceptionConfig(Section):
     models_dir: str | None = Field(
         None, description="model cache; None = $RPFD_MODELS_DIR, else $XDG_CACHE_HOME/rpfd/models (~/.cache/rpfd/models)")
     threads: int = Field(2, ge=1, le=64, description="ONNX Runtime intra-op threads (one per core is best)")
+    spin_threads: bool = Field(
+        False, description="let ONNX Runtime's threads busy-wait between ops: a little faster on an idle CPU, "
+                           "much slower (and CPU-hungry) when tracking/control/logging share the cores")
     min_keypoint_score: float = Field(
-        0.15, ge=0.0, le=1.0, description="joints below this confidence come out as [0, 0, 0] (not seen)")
+        0.2, ge=0.0, le=1.0, description="joints below this confidence come out as [0, 0, 0] (not seen)")
     border_margin_px: float = Field(
         4.0, ge=0.0, description="joints placed outside the image, in the square padding or within this many px "
                                  "of the border come out as [0, 0, 0]: the model guesses there, it does not see")

@@ -120,8 +120,11 @@ def model_path(name: str, configured: str | os.PathLike | None = None) -> Path:
     return p
 
 
-def open_onnx(path: str | os.PathLike, threads: int = 2):
-    """An ONNX Runtime CPU session; a truncated/wrong file is a ModelError naming it."""
+def open_onnx(path: str | os.PathLike, threads: int = 2, spin: bool = False):
+    """An ONNX Runtime CPU session; a truncated/wrong file is a ModelError naming it.
+
+    ``spin=False`` stops the intra-op threads busy-waiting: measured under a shared CPU
+    (load ~4 on 2 cores) 59 ms instead of 88 ms per MoveNet-256 inference, and less CPU burnt."""
     import onnxruntime as ort
 
     p = Path(path)
@@ -132,6 +135,7 @@ def open_onnx(path: str | os.PathLike, threads: int = 2):
     so.inter_op_num_threads = 1
     so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     so.log_severity_level = 3
+    so.add_session_config_entry("session.intra_op.allow_spinning", "1" if spin else "0")
     try:
         return ort.InferenceSession(str(p), so, providers=["CPUExecutionProvider"])
     except Exception as e:  # ORT raises its own Fail/InvalidProtobuf/... types
@@ -417,7 +421,12 @@ def fetch(names: list[str], d: Path, *, force: bool = False, keep_venv: bool = F
         d.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise _disk_error(d, e) from None
-    manifest = {} if force else read_manifest(d)
+    try:
+        manifest = read_manifest(d)
+    except ModelError:
+        if not force:
+            raise
+        manifest = {}  # --force repairs a corrupt manifest too
     for i, name in enumerate(names, 1):
         spec = MODELS[name]
         _log(f"[{i}/{len(names)}] {name}: {spec.description}")

@@ -85,11 +85,11 @@ class TopDownDetector(Detector):
     name = "onnx-topdown"
 
     def __init__(self, detector_model, pose_model, cfg: TopDownConfig | None = None, *, threads: int = 2,
-                 min_keypoint_score: float = 0.15, border_margin_px: float = 4.0):
+                 min_keypoint_score: float = 0.2, border_margin_px: float = 4.0, spin: bool = False):
         self.cfg = cfg or TopDownConfig()
         self.min_keypoint_score, self.border_margin_px = float(min_keypoint_score), float(border_margin_px)
-        self.det = open_onnx(detector_model, threads)
-        self.pose = open_onnx(pose_model, threads)
+        self.det = open_onnx(detector_model, threads, spin)
+        self.pose = open_onnx(pose_model, threads, spin)
         self.det_path, self.pose_path = str(detector_model), str(pose_model)
         di = self.det.get_inputs()[0]
         self.det_input_name = di.name
@@ -127,7 +127,8 @@ class TopDownDetector(Detector):
             return q if q.is_absolute() else base / q
 
         return cls(resolve(t.detector_model), resolve(t.pose_model), t, threads=cfg.threads,
-                   min_keypoint_score=cfg.min_keypoint_score, border_margin_px=cfg.border_margin_px)
+                   min_keypoint_score=cfg.min_keypoint_score, border_margin_px=cfg.border_margin_px,
+                   spin=cfg.spin_threads)
 
     # -- stage 1 ---------------------------------------------------------------
     def detect_people(self, image_bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -14,7 +14,7 @@ Gait (one cycle = one stride = two steps, phase in [0, 1)):
   pelvis (the person's location, REFERENCE.md sec. 1);
 * the swinging foot (moving forward) rises up to ``ANKLE_LIFT`` (~10 cm at normal
   walking speed), the stance foot stays on the ground;
-* the pelvis drops so that the stance leg never over-extends; knees come from a
+* the pelvis drops so that no leg over-extends; knees come from a
   two-link inverse kinematics (thigh = shank = 0.245 H), bending forward;
 * arms swing opposite to the legs, amplitude growing with speed.
 
@@ -138,8 +138,9 @@ def skeleton_body(shape: BodyShape, phase: float, speed: float) -> tuple[np.ndar
     ankle = {}
     for side, sy in (("left", 1.0), ("right", -1.0)):
         ankle[side] = np.array([fwd[side], sy * Y_ANKLE * H, H_ANKLE * H + lift[side]])
-    # Pelvis height: the standing hip height, lowered so the lower (stance) leg stays at 99.5 % extension.
-    leg = (L_THIGH + L_SHANK) * H * 0.995
+    # Pelvis height: the standing hip height, lowered so that no leg over-extends (the stance leg is
+    # straight at the stride's extremes, as at heel strike; standing, the proportions are exact).
+    leg = (L_THIGH + L_SHANK) * H
     hip_z = H_HIP * H
     for side in ("left", "right"):
         dx = ankle[side][0]

@@ -46,8 +46,8 @@ class Walker:
     """A person following waypoints; see the module docstring.
 
     waypoints: (n, 2) world positions, the first is where the person stands at ``start_time``.
-    speed: cruise speed (m/s); dwell: seconds standing at each waypoint after reaching it
-    (a scalar applies to all); accel: m/s^2; turn_rate: rad/s; present: optional
+    speed: cruise speed (m/s); dwell: seconds standing at each waypoint after reaching it,
+    at the first one from ``start_time`` on (a scalar applies to all); accel: m/s^2; turn_rate: rad/s; present: optional
     [t_enter, t_exit] outside which the person is not in the world at all.
     """
 
@@ -82,7 +82,7 @@ class Walker:
             heading = 0.0
         v, phase = 0.0, 0.0
         idx = 1  # next waypoint
-        wait = 0.0  # remaining dwell at the current waypoint
+        wait = float(self.dwell[0])  # remaining dwell at the current waypoint (the first one too)
         steps = max(2, int(math.ceil((self.duration - self.start_time) / SIM_DT)) + 2)
         ts = self.start_time + SIM_DT * np.arange(steps)
         out = np.zeros((steps, 5))

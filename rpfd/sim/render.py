@@ -7,8 +7,9 @@ For each person (body model :mod:`rpfd.sim.body`) at the true robot pose:
    clipped at a near plane so that a person beside the lens cannot wrap round;
 2. silhouettes are rasterised nearest first into a label image (at ``raster_scale``
    of the full resolution), so that each pixel belongs to the nearest person:
-   the visible part of a person is what nearer people leave uncovered, and the
-   image border cuts it as a real camera does;
+   the visible part of a person is what nearer people and static obstacles
+   (:class:`Obstacle`, vertical panels: tables, counters, crates) leave uncovered,
+   and the image border cuts it as a real camera does;
 3. a detection is reported when enough of the person is visible (area, share not
    occluded, number of joints seen), its box = the visible (clipped) extent of
    the silhouette with noise on every edge not lying on the image border (a low
@@ -16,7 +17,8 @@ For each person (body model :mod:`rpfd.sim.body`) at the true robot pose:
    at the bottom: then the box bottom does not mark the feet);
 4. keypoints: joints outside the image or within ``border_px`` of its edge, or
    behind a nearer person, are ``[0, 0, 0]``; the others get pixel noise growing
-   with the person's image size, random misses, outliers and left/right swaps;
+   with the person's image size (per joint in proportion to COCO's keypoint
+   sigmas: hips noisiest, head least), random misses, outliers and left/right swaps;
 5. a score from the visible share, an appearance vector (mixed with the main
    occluder's when partly hidden, as a crop-based embedding is), and sometimes
    false-positive detections; finally the detections are shuffled (a detector
@@ -39,13 +41,19 @@ from rpfd.sim.people import Person
 from rpfd.types import COCO17, Detection, FrameObservations, Pose2D
 
 _LR_PAIRS = [(1, 2), (3, 4), (5, 6), (7, 8), (9, 10), (11, 12), (13, 14), (15, 16)]
+# Per-keypoint spread of COCO's keypoint annotations (the OKS sigmas, Lin et al. 2014), relative
+# to the shoulders': where a joint is hard to place (hips under clothing) detectors err more.
+_COCO_SIGMAS = np.array([.026, .025, .025, .035, .035, .079, .079, .072, .072, .062, .062,
+                         .107, .107, .087, .087, .089, .089])
+JOINT_NOISE_FACTOR = _COCO_SIGMAS / 0.079
 
 
 class RenderNoise(Section):
     """Noise and failure model of the simulated pose detector."""
 
     kp_sigma_px: float = Field(1.5, ge=0, description="keypoint pixel noise std, constant part, px")
-    kp_sigma_rel: float = Field(0.008, ge=0, description="keypoint noise std per px of visible box height")
+    kp_sigma_rel: float = Field(0.008, ge=0, description="keypoint noise std per px of visible box height, "
+                                "shoulders; other joints scaled by COCO's per-keypoint sigmas (hips x1.35)")
     p_joint_miss: float = Field(0.05, ge=0, le=1, description="probability a visible joint is not reported")
     p_outlier: float = Field(0.02, ge=0, le=1, description="probability a reported joint is an outlier")
     outlier_rel: float = Field(0.15, ge=0, description="outlier displacement std per px of box height")
@@ -66,6 +74,18 @@ class RenderNoise(Section):
         """A perfect detector (for geometry tests)."""
         return cls(kp_sigma_px=0, kp_sigma_rel=0, p_joint_miss=0, p_outlier=0, p_swap=0, box_sigma_px=0,
                    box_sigma_rel=0, p_det_miss=0, fp_rate=0, occluder_mix=0)
+
+
+class Obstacle(Section):
+    """A static occluder: a vertical panel (table, counter, crates) standing on the ground
+    between (x1, y1) and (x2, y2) in the world (odom) frame, ``height`` m tall. It hides
+    whatever lies behind it; it is never detected."""
+
+    x1: float = Field(..., description="one end on the ground, world x, m")
+    y1: float = Field(..., description="one end on the ground, world y, m")
+    x2: float = Field(..., description="other end, world x, m")
+    y2: float = Field(..., description="other end, world y, m")
+    height: float = Field(..., gt=0, le=5, description="m")
 
 
 @dataclass
@@ -115,6 +135,35 @@ def _clip_near(poly_cam: np.ndarray, z_near: float) -> np.ndarray:
     return np.array(out) if out else np.zeros((0, 3))
 
 
+def _clip_rect(poly: np.ndarray, x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
+    """Sutherland-Hodgman clip of a closed 2D polygon (n, 2) to the rectangle [x0, x1] x [y0, y1]."""
+    pts = np.asarray(poly, dtype=float)
+    for axis, bound, keep_ge in ((0, x0, True), (0, x1, False), (1, y0, True), (1, y1, False)):
+        if len(pts) == 0:
+            break
+        out = []
+        for i in range(len(pts)):
+            a, b = pts[i], pts[(i + 1) % len(pts)]
+            ina = a[axis] >= bound if keep_ge else a[axis] <= bound
+            inb = b[axis] >= bound if keep_ge else b[axis] <= bound
+            if ina:
+                out.append(a)
+            if ina != inb:
+                s = (bound - a[axis]) / (b[axis] - a[axis])
+                out.append(a + s * (b - a))
+        pts = np.array(out) if out else np.zeros((0, 2))
+    return pts
+
+
+def _exact_extent(polys: list[np.ndarray], w: int, h: int) -> np.ndarray | None:
+    """Bounding box of the union of polygons (px) within the image [0, w-1] x [0, h-1]."""
+    pts = [c for c in (_clip_rect(p, 0.0, 0.0, w - 1.0, h - 1.0) for p in polys if len(p) >= 3) if len(c)]
+    if not pts:
+        return None
+    a = np.concatenate(pts)
+    return np.array([a[:, 0].min(), a[:, 1].min(), a[:, 0].max(), a[:, 1].max()])
+
+
 def _edge_noise(box: np.ndarray, w: int, h: int, rng: np.random.Generator, noise: RenderNoise) -> np.ndarray:
     """Jitter each box edge unless the image border cuts it (a detector box then sits on the border)."""
     b = box.astype(float).copy()
@@ -151,11 +200,35 @@ def _false_positive(camera: CameraModel, rng: np.random.Generator, dim: int | No
     return Detection(box=box, score=float(rng.uniform(0.2, 0.55)), keypoints=kp, feature=feat)
 
 
+def _side(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> float:
+    """Sign of p relative to the line a -> b (2D cross product)."""
+    return float((b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]))
+
+
+def _obstacle_masks(camera: CameraModel, robot_pose: Pose2D, obstacles, rh: int, rw: int, sc: float):
+    """Raster mask and base_link ground segment of every obstacle in view."""
+    out = []
+    for ob in obstacles or ():
+        corners = np.array([[ob.x1, ob.y1, 0.0], [ob.x2, ob.y2, 0.0], [ob.x2, ob.y2, ob.height],
+                            [ob.x1, ob.y1, ob.height]])
+        base = world_to_base(corners, robot_pose)
+        poly = _clip_near(camera.base_to_cam(base), 0.05)
+        if len(poly) < 3:
+            continue
+        mask = np.zeros((rh, rw), dtype=np.uint8)
+        px = np.clip(camera.project(poly) * 16.0 * sc, -1e6, 1e6).astype(np.int32)
+        cv2.fillPoly(mask, [px], 1, lineType=cv2.LINE_8, shift=4)
+        if mask.any():
+            out.append((mask.astype(bool), base[0, :2], base[1, :2]))
+    return out
+
+
 def render_frame(camera: CameraModel, robot_pose: Pose2D, people: list[Person], t: float,
                  rng: np.random.Generator, noise: RenderNoise | None = None,
-                 odom: Pose2D | None = None) -> RenderResult:
+                 odom: Pose2D | None = None, obstacles: list[Obstacle] | None = None) -> RenderResult:
     """Render one frame; see the module docstring. ``robot_pose`` is the true pose in the world
-    (odom) frame; ``odom`` (possibly noisy) is copied into the frame as the robot's own estimate.
+    (odom) frame; ``odom`` (possibly noisy) is copied into the frame as the robot's own estimate;
+    ``obstacles`` (world frame) hide the people behind them.
     """
     noise = noise or RenderNoise()
     W, H = camera.width, camera.height
@@ -179,6 +252,8 @@ def render_frame(camera: CameraModel, robot_pose: Pose2D, people: list[Person], 
     items.sort(key=lambda it: it[0])
 
     label = np.full((rh, rw), -1, dtype=np.int16)
+    obs_masks = _obstacle_masks(camera, robot_pose, obstacles, rh, rw, sc)
+    cam_xy = camera.t_base[:2]
     views: dict[int, PersonView] = {}
     dets: list[Detection] = []
     ids: list[int] = []
@@ -216,28 +291,44 @@ def render_frame(camera: CameraModel, robot_pose: Pose2D, people: list[Person], 
         roi = (slice(y0, y0 + bh), slice(x0, x0 + bw))
         own_r = own[roi].astype(bool)
         lab_r = label[roi]
+        # Obstacles whose ground line separates this person from the camera stand in front of them.
+        pxy = np.asarray(base_xy)
+        behind = [m for m, a, b in obs_masks if _side(a, b, cam_xy) * _side(a, b, pxy) < 0]
+        hidden = np.zeros((rh, rw), dtype=bool) if behind else None
+        for m in behind:
+            hidden |= m
+        hid_r = (lab_r >= 0) if hidden is None else ((lab_r >= 0) | hidden[roi])
         occ_r = own_r & (lab_r >= 0)
-        vis_r = own_r & (lab_r < 0)
+        vis_r = own_r & ~hid_r
         area_in = int(own_r.sum())
         area_vis = int(vis_r.sum())
-        occluders = lab_r[occ_r]
+        occluders = lab_r[occ_r]  # people only (an obstacle has no appearance vector)
         # Joint visibility: inside the image (with border) and not behind a nearer person.
         in_img = camera.in_image(jpx, margin=noise.border_px) & (j_cam[:, 2] > 0.05)
         jvis = in_img.copy()
         for j in np.flatnonzero(in_img):
             rx = min(rw - 1, int(jpx[j, 0] * sc))
             ry = min(rh - 1, int(jpx[j, 1] * sc))
-            if label[ry, rx] >= 0:
+            if label[ry, rx] >= 0 or (hidden is not None and hidden[ry, rx]):
                 jvis[j] = False
         lab_r[vis_r] = order  # this person now hides anything farther
 
-        full_box = np.array([x0, y0, x0 + bw, y0 + bh], dtype=float) / sc
-        full_box[[0, 2]] = np.clip(full_box[[0, 2]], 0, W - 1)
-        full_box[[1, 3]] = np.clip(full_box[[1, 3]], 0, H - 1)
+        # The whole silhouette's extent in the image, exactly (polygon clipping, not the raster).
+        hull_px = cv2.convexHull(fpx.astype(np.float32)).reshape(-1, 2) if len(fpx) >= 3 else np.zeros((0, 2))
+        full_box = _exact_extent([ppx, hull_px], W, H)
+        if full_box is None:  # only a raster sliver: fall back to the raster's extent
+            full_box = (np.array([x0, y0, x0 + bw, y0 + bh], dtype=float) - 0.5) / sc
+            full_box[[0, 2]] = np.clip(full_box[[0, 2]], 0, W - 1)
+            full_box[[1, 3]] = np.clip(full_box[[1, 3]], 0, H - 1)
         vis_box = None
-        if area_vis > 0:
+        if area_vis == area_in and area_vis > 0:
+            vis_box = full_box.copy()  # nothing hidden: the exact extent
+        elif area_vis > 0:
+            # Raster pixel r is filled when the polygon covers its centre (OpenCV: centres at integer
+            # coordinates), so filled pixels r0..r1 span r0 - 1/2 .. r1 + 1/2; +-1 px at half resolution.
             ys, xs = np.nonzero(vis_r)
-            vis_box = np.array([xs.min() + x0, ys.min() + y0, xs.max() + x0 + 1, ys.max() + y0 + 1], float) / sc
+            vis_box = (np.array([xs.min() + x0, ys.min() + y0, xs.max() + x0 + 1, ys.max() + y0 + 1], float)
+                       - 0.5) / sc
             vis_box[[0, 2]] = np.clip(vis_box[[0, 2]], 0, W - 1)
             vis_box[[1, 3]] = np.clip(vis_box[[1, 3]], 0, H - 1)
         visible_fraction = area_vis / area_in if area_in else 0.0
@@ -253,12 +344,12 @@ def render_frame(camera: CameraModel, robot_pose: Pose2D, people: list[Person], 
         if int(jvis.sum()) < noise.min_keypoints or rng.random() < noise.p_det_miss:
             continue
         vbh = vis_box[3] - vis_box[1]
-        sig = noise.kp_sigma_px + noise.kp_sigma_rel * vbh
+        sig = noise.kp_sigma_px + noise.kp_sigma_rel * vbh * JOINT_NOISE_FACTOR
         kp = np.zeros((17, 3))
         for j in np.flatnonzero(jvis):
             if rng.random() < noise.p_joint_miss:
                 continue
-            u, v = jpx[j] + (rng.normal(0.0, sig, 2) if sig > 0 else 0.0)
+            u, v = jpx[j] + (rng.normal(0.0, sig[j], 2) if sig[j] > 0 else 0.0)
             c = rng.uniform(0.55, 0.95)
             if rng.random() < noise.p_outlier:
                 u, v = np.array([u, v]) + rng.normal(0.0, noise.outlier_rel * vbh, 2)
@@ -298,9 +389,10 @@ def render_frame(camera: CameraModel, robot_pose: Pose2D, people: list[Person], 
 
 
 def render(camera: CameraModel, robot_pose: Pose2D, people: list[Person], t: float,
-           rng: np.random.Generator, noise: RenderNoise | None = None, odom: Pose2D | None = None) -> FrameObservations:
+           rng: np.random.Generator, noise: RenderNoise | None = None, odom: Pose2D | None = None,
+           obstacles: list[Obstacle] | None = None) -> FrameObservations:
     """The detections of one frame (see :func:`render_frame` for the simulator's truth too)."""
-    return render_frame(camera, robot_pose, people, t, rng, noise, odom).frame
+    return render_frame(camera, robot_pose, people, t, rng, noise, odom, obstacles).frame
 
 
-__all__ = ["RenderNoise", "PersonView", "RenderResult", "render", "render_frame", "world_to_base", "COCO17"]
+__all__ = ["Obstacle", "RenderNoise", "PersonView", "RenderResult", "render", "render_frame", "world_to_base", "COCO17"]

@@ -24,11 +24,11 @@ from pydantic import Field, model_validator
 
 from rpfd.config import Section
 from rpfd.geometry import CameraModel
-from rpfd.io.observations import GroundTruth, TargetTruth
+from rpfd.io.observations import GroundTruth, PersonTruth, TargetTruth
 from rpfd.profile import CameraConfig
 from rpfd.sim import people as P
-from rpfd.sim.body import BodyShape
-from rpfd.sim.render import RenderNoise, render_frame
+from rpfd.sim.body import BodyShape, joint_heights
+from rpfd.sim.render import Obstacle, RenderNoise, render_frame
 from rpfd.types import FrameObservations, Pose2D
 
 
@@ -38,7 +38,8 @@ class PersonSpec(Section):
     role: Literal["target", "lookalike", "other"] = Field("other", description="person 0 must be the target")
     waypoints: list[tuple[float, float]] = Field(..., min_length=1, description="ground positions to walk through, m")
     speed: float = Field(1.1, gt=0, le=3.0, description="cruise speed, m/s")
-    dwell: float | list[float] = Field(0.0, description="seconds standing at each waypoint (scalar = all)")
+    dwell: float | list[float] = Field(0.0, description="seconds standing at each waypoint, the first one "
+                                       "included (scalar = all)")
     start_time: float = Field(0.0, ge=0, description="the walker stands at its first waypoint until then, s")
     present: tuple[float, float] | None = Field(None, description="[t_enter, t_exit]: in the world only then")
     stature: float | None = Field(None, ge=1.0, le=2.3, description="m; random in 1.55..1.95 if unset")
@@ -59,25 +60,26 @@ class PersonSpec(Section):
 class RobotSegment(Section):
     """A piece of the robot's scripted trajectory: constant v (m/s) and w (rad/s) for ``duration`` s."""
 
-    duration: float = Field(..., gt=0)
-    v: float = Field(0.0, ge=-1.3, le=1.3)
-    w: float = Field(0.0, ge=-4.0, le=4.0)
+    duration: float = Field(..., gt=0, description="s")
+    v: float = Field(0.0, ge=-1.3, le=1.3, description="forward speed, m/s (Dingo limit 1.3)")
+    w: float = Field(0.0, ge=-4.0, le=4.0, description="turn rate, rad/s (Dingo limit 4)")
 
 
 class ScenarioConfig(Section):
     """A scenario: camera, robot script, people, detector noise."""
 
-    name: str = "custom"
-    description: str = ""
-    camera: CameraConfig = Field(default_factory=CameraConfig)
+    name: str = Field("custom", description="scenario name, written to the observation header")
+    description: str = Field("", description="one line, shown by --list")
+    camera: CameraConfig = Field(default_factory=CameraConfig, description="the profile's camera section")
     duration: float = Field(30.0, gt=0, le=3600, description="s")
     fps: float = Field(10.0, gt=0, le=120, description="camera frame rate, Hz")
     robot: list[RobotSegment] = Field(default_factory=list, description="scripted motion; static once it ends")
     odom_noise_std: float = Field(0.02, ge=0, description="white relative error on v and w per step")
     odom_scale_std: float = Field(0.01, ge=0, description="per-sequence relative scale error of v and w")
     odom_bias_std: float = Field(0.002, ge=0, description="per-sequence bias on w, rad/s")
-    people: list[PersonSpec] = Field(..., min_length=1)
-    noise: RenderNoise = Field(default_factory=RenderNoise)
+    people: list[PersonSpec] = Field(..., min_length=1, description="the walkers; people[0] is the target")
+    obstacles: list[Obstacle] = Field(default_factory=list, description="static occluders (world frame)")
+    noise: RenderNoise = Field(default_factory=RenderNoise, description="the simulated detector's noise")
     feature_dim: int = Field(32, ge=2, le=4096, description="length of the appearance vectors")
     feature_noise: float = Field(0.15, ge=0, description="per-frame appearance noise")
     feature_drift: float = Field(0.2, ge=0, description="stationary std of the slow appearance drift")
@@ -206,7 +208,8 @@ def generate(cfg: ScenarioConfig, seed: int = 0) -> Sequence:
     for k, t in enumerate(times):
         if k > 0 and cfg.frame_drop > 0 and rng_drop.random() < cfg.frame_drop:
             continue
-        res = render_frame(camera, poses[k], people, float(t), rng_render, cfg.noise, odom=odom[k])
+        res = render_frame(camera, poses[k], people, float(t), rng_render, cfg.noise, odom=odom[k],
+                           obstacles=cfg.obstacles)
         tv = res.views.get(0)
         if not target_named and tv is not None and tv.detection_index is not None:
             res.frame.target = tv.detection_index
@@ -215,9 +218,16 @@ def generate(cfg: ScenarioConfig, seed: int = 0) -> Sequence:
         if tv is not None and tv.full_box is not None:
             tgt = TargetTruth(x=tv.base_xy[0], y=tv.base_xy[1], box=tv.full_box,
                               visible_fraction=round(tv.visible_fraction * tv.in_image_fraction, 4),
-                              detection_index=tv.detection_index)
+                              detection_index=tv.detection_index, stature=people[0].shape.stature,
+                              width=people[0].shape.width, prior=joint_heights(people[0].shape.stature))
+        crowd = [PersonTruth(pid, v.base_xy[0], v.base_xy[1], v.full_box,
+                             round(v.visible_fraction * v.in_image_fraction, 4),
+                             people[pid].shape.stature, people[pid].shape.width,
+                             joint_heights(people[pid].shape.stature))
+                 for pid, v in sorted(res.views.items()) if v.full_box is not None]
         frames.append(res.frame)
-        truth.append(GroundTruth(t=float(t), target=tgt, robot=poses[k], detection_ids=list(res.person_ids)))
+        truth.append(GroundTruth(t=float(t), target=tgt, robot=poses[k], detection_ids=list(res.person_ids),
+                                 people=crowd))
         kept.append(poses[k])
     return Sequence(camera, frames, truth, cfg, seed, people, kept)
 
@@ -309,6 +319,39 @@ PRESETS: dict[str, ScenarioConfig] = {
             role="target", speed=0.8,
             waypoints=[(2.5, 0.0), (0.55, 0.0), (1.5, 0.6), (3.0, 0.0), (0.7, -0.3), (1.0, 0.3), (2.2, 0.0)],
             dwell=[2.0, 2.5, 0.0, 1.0, 2.5, 0.0, 0.0])],
+    ),
+    "dingo-far-start": ScenarioConfig(
+        name="dingo-far-start",
+        description="Dingo camera, static robot: the target stands 5.5 m away for 5 s (far views fix the "
+                    "prior's scale), then walks to 1 m, waits, and back to 3 m.",
+        camera=DINGO, duration=25.0,
+        people=[PersonSpec(role="target", speed=0.9, jitter=0.05,
+                           waypoints=[(5.5, 0.3), (1.0, 0.0), (3.0, -0.3)], dwell=[5.0, 3.0, 0.0],
+                           initial_heading_deg=180.0)],
+    ),
+    "chest-table": ScenarioConfig(
+        name="chest-table",
+        description="Chest-height camera (1.0 m); the target walks behind a 0.75 m table 1.3 m ahead: legs hidden, "
+                    "the box bottom is the table's edge, not the feet; then comes round it.",
+        camera=CHEST, duration=35.0,
+        obstacles=[Obstacle(x1=1.3, y1=1.0, x2=1.3, y2=-1.0, height=0.75)],
+        people=[PersonSpec(
+            role="target", speed=0.8,
+            waypoints=[(3.0, 0.0), (2.3, 0.9), (2.3, -0.9), (3.5, -0.5), (3.2, 0.6), (2.0, 1.4), (1.0, 1.2),
+                       (0.8, 0.5), (0.8, -0.5), (1.0, -1.2), (2.3, -1.3), (3.0, 0.0)],
+            dwell=[2.0, 0.0, 1.5, 0.0, 1.0, 0.0, 0.0, 1.5, 0.0, 0.0, 0.0, 0.0])],
+    ),
+    "dingo-crates": ScenarioConfig(
+        name="dingo-crates",
+        description="Dingo camera; crates 0.35 m high, 1.2 m ahead, hide the target's feet and knees while it "
+                    "walks 2..4 m away behind them.",
+        camera=DINGO, duration=35.0,
+        obstacles=[Obstacle(x1=1.2, y1=0.7, x2=1.2, y2=-0.7, height=0.35)],
+        people=[PersonSpec(
+            role="target", speed=0.7,
+            waypoints=[(2.5, 0.0), (4.0, 0.5), (3.0, -0.6), (2.0, 0.3), (3.5, 0.0), (2.5, 1.6), (2.5, -1.6),
+                       (3.0, 0.0)],
+            dwell=[2.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0])],
     ),
     "crowd-occlusion": ScenarioConfig(
         name="crowd-occlusion",

@@ -3,13 +3,43 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from rpfd.errors import RpfdError
 
 
+def load_scenario(path: str):
+    """A ScenarioConfig from a YAML file; errors name the file (and line) or the key path."""
+    import yaml
+    from pydantic import ValidationError
+
+    from rpfd.config import format_validation_error
+    from rpfd.errors import ProfileError
+    from rpfd.sim.scenario import ScenarioConfig
+
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = yaml.safe_load(f)
+    except FileNotFoundError:
+        raise ProfileError(f"{path}: scenario file not found") from None
+    except OSError as e:
+        raise ProfileError(f"{path}: cannot read: {e.strerror}") from None
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f":{mark.line + 1}:{mark.column + 1}" if mark else ""
+        raise ProfileError(f"{path}{where}: invalid YAML: {getattr(e, 'problem', e)}") from None
+    if not isinstance(data, dict):
+        raise ProfileError(f"{path}: a scenario must be a mapping of ScenarioConfig keys")
+    try:
+        return ScenarioConfig.model_validate(data)
+    except ValidationError as e:
+        raise ProfileError(format_validation_error(e, path).replace("\n", "; ")) from None
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", help="scenario name (see --list)")
+    p.add_argument("--scenario", metavar="FILE", help="a scenario YAML file (ScenarioConfig keys) instead of a preset")
     p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same sequence)")
     p.add_argument("-o", "--output", help="observation file to write (rpfd.observations/1 JSON Lines)")
     p.add_argument("--truth", help="ground-truth file to write (JSON Lines)")
@@ -27,13 +57,15 @@ def run(args: argparse.Namespace) -> int:
         for name, cfg in PRESETS.items():
             print(f"{name:<17}{cfg.description}")
         return 0
-    if not args.preset:
-        raise RpfdError("--preset NAME is required (see --list)")
-    if args.preset not in PRESETS:
+    if bool(args.preset) == bool(args.scenario):
+        raise RpfdError("give one of --preset NAME (see --list) or --scenario FILE")
+    if args.preset and args.preset not in PRESETS:
         raise RpfdError(f"unknown preset {args.preset!r}; known: {', '.join(PRESETS)}")
     if not args.output:
         raise RpfdError("-o OBS.jsonl is required")
-    cfg = PRESETS[args.preset]
+    if args.truth and os.path.abspath(args.truth) == os.path.abspath(args.output) and args.output != "-":
+        raise RpfdError(f"{args.output}: --truth and -o name the same file")
+    cfg = PRESETS[args.preset] if args.preset else load_scenario(args.scenario)
     upd = {}
     if args.duration is not None:
         if args.duration <= 0:

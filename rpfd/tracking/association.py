@@ -16,9 +16,11 @@ by global nearest neighbour. We keep the box-space idea and make it hold up:
   nor the bottom is usable (a person filling the image), the joints' u are used.
 * Each track has its own width M_W (from its prior fit) and its own predicted
   covariance, mapped into box space by the unscented transform of its sigma
-  points; the cost is the Gaussian negative log-likelihood
-  d^2 + log det S with d^2 the Mahalanobis distance, S = S_track + R_det, and a
-  pair is infeasible when d^2 exceeds the chi-square gate.
+  points; with d^2 the Mahalanobis distance (S = S_track + R_det) over the k
+  components a detection has, the cost is -log P(chi2_k >= d^2), which compares
+  detections offering different numbers of components fairly (a raw likelihood
+  would favour the one with fewer, e.g. a false positive without a box bottom);
+  a pair is infeasible when d^2 exceeds the chi-square gate.
 * The assignment is optimal (``scipy.optimize.linear_sum_assignment``), not greedy.
 """
 
@@ -26,6 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+from scipy.special import chdtrc
 
 INFEASIBLE = 1e9
 
@@ -70,10 +73,10 @@ def mahalanobis_costs(
         nu = z[dets_a][:, cols][None, :, :] - mean[:, cols][:, None, :]  # (T, Dp, k)
         sol = np.linalg.solve(S, nu[..., None])[..., 0]
         dd = np.einsum("tdk,tdk->td", nu, sol)
-        _, logdet = np.linalg.slogdet(S)
         ok = dd <= gate(k)
         d2[:, dets_a] = dd
-        cost[:, dets_a] = np.where(ok, dd + logdet, INFEASIBLE)
+        surprise = -np.log(np.maximum(chdtrc(k, np.maximum(dd, 0.0)), 1e-300))
+        cost[:, dets_a] = np.where(ok, surprise, INFEASIBLE)
         feasible[:, dets_a] = ok
     return cost, d2, feasible
 

@@ -13,10 +13,12 @@ everything written before stays valid.
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 import time
 
-from rpfd.errors import InputFormatError
+from rpfd.errors import InputFormatError, RpfdError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -35,6 +37,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         pass
 
 
+def _same_file(a: str, b: str) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # b does not exist yet
+        return os.path.abspath(a) == os.path.abspath(b)
+
+
 def _stages(args: argparse.Namespace, header_camera):
     """(camera, tracker, identifier or None) from the profile or the defaults."""
     from rpfd.tracking import make_tracker
@@ -46,6 +55,10 @@ def _stages(args: argparse.Namespace, header_camera):
         prof = load_profile(args.profile)
         camera = prof.camera.model()
         tcfg, icfg = prof.tracker, prof.identification
+        if (camera.width, camera.height) != (header_camera.width, header_camera.height):
+            # Intrinsics for another resolution would silently misplace everyone.
+            raise RpfdError(f"{args.profile}: camera is {camera.width}x{camera.height} but the observations in "
+                            f"{args.observations} are {header_camera.width}x{header_camera.height}")
     else:
         camera, tcfg, icfg = header_camera, TrackerConfig(), None
     tracker = make_tracker(args.method, camera, tcfg)
@@ -67,8 +80,12 @@ def _nearest_ahead(frame, tracks, state: dict):
         if frame.target is not None:
             state["id"] = next((tr.track_id for tr in tracks if tr.detection_index == frame.target), None)
         if state["id"] is None:
-            ahead = [(track_in_base(tr, frame.odom)[0], tr.track_id) for tr in tracks if tr.confirmed]
-            ahead = [a for a in ahead if a[0] > 0]
+            ahead = []
+            for tr in tracks:
+                if tr.confirmed:
+                    x, y = track_in_base(tr, frame.odom)[:2]
+                    if x > 0:
+                        ahead.append((math.hypot(x, y), tr.track_id))
             state["id"] = min(ahead)[1] if ahead else None
     tr = by_id.get(state["id"])
     if tr is None:
@@ -113,6 +130,8 @@ def track_frames(frames, camera, tracker, ident=None, timings: list | None = Non
 def run(args: argparse.Namespace) -> int:
     from rpfd.io.observations import EstimateWriter, ObservationReader
 
+    if args.output != "-" and args.observations != "-" and _same_file(args.observations, args.output):
+        raise RpfdError(f"{args.output}: the output would overwrite the input observation file")
     reader = ObservationReader(args.observations, lenient=args.lenient)
     camera, tracker, ident = _stages(args, reader.camera)
     n = reported = 0

@@ -44,12 +44,15 @@ class JointsConfig(Section):
     bottom_sigma_px: float = Field(3.0, ge=0.1, le=100.0, description="pixel noise std of the box bottom edge, constant part, px")
     box_sigma_rel: float = Field(0.025, ge=0.0, le=0.5, description="box top/bottom edge noise std per px of box height")
     bottom_toward_camera_m: float = Field(
-        0.06, ge=0.0, le=0.5,
-        description="the box bottom is the nearest sole point: this far in front of the person location, m")
-    bottom_sigma_horizontal_m: float = Field(0.07, ge=0.0, le=1.0, description="horizontal std of that sole point, m")
+        0.10, ge=0.0, le=1.0,
+        description="the box bottom is the nearest sole point, this far nearer the camera than the person location "
+                    "(toes, and in a stride the leading or trailing foot: 0.17..0.48 m for a 1.6 m walker), m")
+    bottom_sigma_horizontal_m: float = Field(0.12, ge=0.0, le=1.0, description="horizontal std of that sole point, m")
+    bottom_offset_px: float = Field(
+        1.0, ge=-20.0, le=20.0, description="the detector's box bottom lies this far below the sole's pixel, px")
     bottom_sigma_height_m: float = Field(0.03, ge=0.0, le=0.5, description="height std of the lowest sole point, m")
     bottom_max_below_ankle_frac: float = Field(
-        0.12, ge=0.0, le=1.0,
+        0.2, ge=0.0, le=1.0,
         description="the box bottom is a ground cue only when it lies within this fraction of the box height "
                     "below the lowest confident ankle (otherwise legs are occluded or the box is wrong)")
     use_box_top: bool = Field(True, description="use the box top edge (head top, at stature) when the border does not cut it")
@@ -68,7 +71,10 @@ class PriorConfig(Section):
     """Per-person prior model M_J of eq. 2 (joint heights, width), fitted by robust least squares."""
 
     stature_default_m: float = Field(1.70, ge=1.0, le=2.2, description="stature assumed before a person is seen whole, m")
-    stature_sigma_m: float = Field(0.10, gt=0.0, le=1.0, description="std of the population stature prior (weak), m")
+    stature_sigma_m: float = Field(
+        0.15, gt=0.0, le=1.0,
+        description="std of the stature prior, m: weak (adults spread ~0.1 m) so that the data, not the prior, set "
+                    "the scale once close views of the sole have been seen")
     stature_bounds_m: tuple[float, float] = Field((1.0, 2.15), description="bounds of the fitted stature, m")
     ratios: tuple[float, float, float, float] = Field(
         (0.82, 0.53, 0.285, 0.04),
@@ -91,7 +97,10 @@ class PriorConfig(Section):
     loss_scale: float = Field(2.0, gt=0.0, le=100.0, description="residual (in noise std) where the robust loss bends")
     max_nfev: int = Field(60, ge=5, le=10000, description="maximum function evaluations of one fit")
     max_fits_per_frame: int = Field(1, ge=1, le=100, description="prior fits run per frame at most (others wait): bounds latency")
-    recenter: bool = Field(True, description="after a refit move the track to the fit's current-frame location")
+    recenter: bool = Field(
+        True, description="after a refit scale the track's range by the change of the model's scale (and widen its std)")
+    average_fits: bool = Field(
+        True, description="the person's model is the inverse-variance mean of all their fits, not the latest alone")
 
     @model_validator(mode="after")
     def _check(self) -> "PriorConfig":
@@ -130,9 +139,11 @@ class AssociationConfig(Section):
 
     edge_sigma_px: float = Field(6.0, gt=0.0, le=200.0, description="pixel std of a box side edge about its expectation")
     edge_rel_sigma: float = Field(0.10, ge=0.0, le=1.0, description="extra edge std as a fraction of the expected width")
-    bottom_sigma_px: float = Field(8.0, gt=0.0, le=200.0, description="pixel std of the box bottom about the ground point")
+    bottom_sigma_px: float = Field(
+        8.0, gt=0.0, le=200.0, description="pixel std of the box bottom / top about the projected sole / head top")
     gate_prob: float = Field(0.9999, gt=0.5, lt=1.0, description="chi-square probability of the association gate")
     use_bottom: bool = Field(True, description="also compare the box bottom with the projected ground point")
+    use_top: bool = Field(True, description="also compare the box top with the projected head top (stature)")
     birth_iou: float = Field(
         0.3, ge=0.0, le=1.0, description="an unmatched detection overlapping a track's box above this IoU spawns no track")
     birth_min_dist_m: float = Field(

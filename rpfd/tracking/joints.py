@@ -30,11 +30,14 @@ Two box cues are added (REFERENCE.md section 2):
   hide the head). With a chest-height camera at close range it is the cue that
   still carries range (the hips and neck are near the camera's height).
 * width: w = f_x M_W / z (eq. 6), a range cue whatever the camera height, valid
-  when neither side of the box is cut.
+  when neither side of the box is cut; when exactly one side is cut, the whole
+  edge u_bar -+ f_x M_W / (2 z) takes its place (a person close to a chest
+  camera, cut by the border, whose hips at the camera's height say nothing of range).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,6 +80,15 @@ class JointObservation:
     cut: tuple[bool, bool, bool, bool]
     full_body: bool
     box_height: float = 0.0
+    edge_side: int = 0  # box cut on exactly one side: -1 = the left edge is whole, +1 = the right one, 0 = neither
+
+    @property
+    def edge_valid(self) -> bool:
+        return self.edge_side != 0
+
+    @property
+    def edge_u(self) -> float:
+        return float(self.box[0] if self.edge_side < 0 else self.box[2])
 
     @property
     def n_joints(self) -> int:
@@ -96,80 +108,102 @@ def box_cut_flags(box: np.ndarray, width: int, height: int, margin: float) -> tu
 
 def validate(det: Detection, index: int) -> None:
     """Raise :class:`InputFormatError` naming the field if a detection is malformed."""
-    kp = np.asarray(det.keypoints)
-    if kp.shape != (17, 3):
-        raise InputFormatError(f"keypoints must be 17 x [u, v, conf] (COCO-17), got shape {kp.shape}",
+    shape = getattr(det.keypoints, "shape", None)
+    if shape is None:
+        shape = np.shape(det.keypoints)
+    if tuple(shape) != (17, 3):
+        raise InputFormatError(f"keypoints must be 17 x [u, v, conf] (COCO-17), got shape {tuple(shape)}",
                                field=f"detections[{index}].keypoints")
-    box = np.asarray(det.box, dtype=float)
-    if box.shape != (4,) or not np.all(np.isfinite(box)) or box[2] < box[0] or box[3] < box[1]:
-        raise InputFormatError(f"box must be finite [x1, y1, x2, y2] with x2 >= x1, y2 >= y1, got {box.tolist()}",
+    b = det.box
+    try:
+        ok = len(b) == 4 and float(b[0]) <= float(b[2]) < math.inf and float(b[1]) <= float(b[3]) < math.inf
+        ok = ok and float(b[0]) > -math.inf and float(b[1]) > -math.inf  # NaN fails every comparison above
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise InputFormatError(f"box must be finite [x1, y1, x2, y2] with x2 >= x1, y2 >= y1, got {list(b)!r}",
                                field=f"detections[{index}].box")
-    if not np.isfinite(float(det.score)):
-        raise InputFormatError(f"score is not finite (got {det.score!r})", field=f"detections[{index}].score")
+    try:
+        score_ok = math.isfinite(float(det.score))
+    except (TypeError, ValueError):
+        score_ok = False
+    if not score_ok:
+        raise InputFormatError(f"score is not a finite number (got {det.score!r})", field=f"detections[{index}].score")
+
+
+_PA = np.array([a for a, _ in _PAIRS])
+_PB = np.array([b for _, b in _PAIRS])
 
 
 def extract(det: Detection, image_size: tuple[int, int], cfg: JointsConfig) -> JointObservation:
     """Turn one COCO-17 detection into joint/box cues (see the module docstring)."""
+    return extract_all([det], image_size, cfg)[0]
+
+
+def extract_all(dets: list[Detection], image_size: tuple[int, int], cfg: JointsConfig) -> list[JointObservation]:
+    """:func:`extract` for all detections of a frame at once (vectorised over detections)."""
+    D = len(dets)
+    if D == 0:
+        return []
     w_img, h_img = image_size
-    kp = np.asarray(det.keypoints, dtype=float)
-    box = np.asarray(det.box, dtype=float)
+    kp = np.array([d.keypoints for d in dets], dtype=float).reshape(D, 17, 3)
+    box = np.array([d.box for d in dets], dtype=float).reshape(D, 4)
     m = cfg.border_margin_px
-    cut = box_cut_flags(box, w_img, h_img, m)
-    box_h = max(float(box[3] - box[1]), 1.0)
-    box_cu = 0.5 * float(box[0] + box[2])
-    sides_whole = not cut[0] and not cut[2]
-
+    cut = np.stack([box[:, 0] <= m, box[:, 1] <= m, box[:, 2] >= w_img - 1 - m, box[:, 3] >= h_img - 1 - m], axis=1)
+    box_h = np.maximum(box[:, 3] - box[:, 1], 1.0)
+    box_cu = 0.5 * (box[:, 0] + box[:, 2])
+    sides_whole = ~cut[:, 0] & ~cut[:, 2]
     # A keypoint is seen when confident, finite and off the image border.
-    ok = (
-        (kp[:, 2] >= cfg.min_confidence) & np.isfinite(kp[:, :2]).all(axis=1)
-        & (kp[:, 0] > m) & (kp[:, 0] < w_img - 1 - m) & (kp[:, 1] > m) & (kp[:, 1] < h_img - 1 - m)
-    )
-    uv = np.zeros((N_CUES, 2))
-    valid = np.zeros(N_CUES, dtype=bool)
-    sigma = np.empty(N_CUES)
-    sigma[:4] = np.asarray(cfg.sigma_px) + cfg.sigma_rel * box_h
-    sigma[BOTTOM] = cfg.bottom_sigma_px + cfg.box_sigma_rel * box_h
-    sigma[TOP] = cfg.top_sigma_px + cfg.box_sigma_rel * box_h
-    lateral = np.zeros(N_CUES)
-    for g, (a, b) in enumerate(_PAIRS):
-        ca, cb = ok[a], ok[b]
-        if ca and cb and abs(kp[a, 1] - kp[b, 1]) > cfg.pair_max_dv_frac * box_h:
-            # Sides disagree: keep the more confident one only.
-            if kp[a, 2] >= kp[b, 2]:
-                cb = False
-            else:
-                ca = False
-        if ca and cb:
-            uv[g] = 0.5 * (kp[a, :2] + kp[b, :2])
-        elif ca or cb:
-            s = a if ca else b
-            uv[g, 1] = kp[s, 1]
-            if sides_whole:
-                uv[g, 0] = box_cu
-            else:
-                uv[g, 0] = kp[s, 0]
-                lateral[g] = cfg.single_side_extra_m
-        else:
-            continue
-        valid[g] = True
-
-    if cfg.use_box_bottom and not cut[3] and valid[ANKLE]:
-        ankles = [kp[i, 1] for i in _PAIRS[ANKLE] if ok[i]]
-        gap = float(box[3]) - max(ankles)
-        if -0.02 * box_h <= gap <= cfg.bottom_max_below_ankle_frac * box_h:
-            uv[BOTTOM] = (uv[ANKLE, 0] if lateral[ANKLE] == 0.0 else box_cu, float(box[3]))
-            valid[BOTTOM] = True
-            lateral[BOTTOM] = lateral[ANKLE]
-
-    if cfg.use_box_top and not cut[1] and valid[NECK] and float(box[1]) < uv[NECK, 1]:
-        uv[TOP] = (uv[NECK, 0] if lateral[NECK] == 0.0 else box_cu, float(box[1]))
-        valid[TOP] = True
-        lateral[TOP] = lateral[NECK]
-
-    width = float(box[2] - box[0])
-    width_valid = bool(cfg.use_box_width and sides_whole and width > 1.0)
-    full = bool(valid[:5].all())
-    return JointObservation(uv, valid, sigma, lateral, width, width_valid, box, cut, full, box_h)
+    with np.errstate(invalid="ignore"):
+        ok = ((kp[..., 2] >= cfg.min_confidence) & np.isfinite(kp[..., :2]).all(axis=-1)
+              & (kp[..., 0] > m) & (kp[..., 0] < w_img - 1 - m) & (kp[..., 1] > m) & (kp[..., 1] < h_img - 1 - m))
+    A, B = kp[:, _PA], kp[:, _PB]  # (D, 4, 3) left / right sides of the four groups
+    ca, cb = ok[:, _PA], ok[:, _PB]
+    # Sides disagreeing by more than pair_max_dv_frac of the box height: keep the more confident one.
+    bad = ca & cb & (np.abs(A[..., 1] - B[..., 1]) > cfg.pair_max_dv_frac * box_h[:, None])
+    a_wins = A[..., 2] >= B[..., 2]
+    cb = cb & ~(bad & a_wins)
+    ca = ca & ~(bad & ~a_wins)
+    both, one = ca & cb, ca ^ cb
+    single = np.where(ca[..., None], A[..., :2], B[..., :2])
+    uv = np.zeros((D, N_CUES, 2))
+    valid = np.zeros((D, N_CUES), dtype=bool)
+    lateral = np.zeros((D, N_CUES))
+    u_one = np.where(sides_whole[:, None], box_cu[:, None], single[..., 0])
+    uv[:, :4, 0] = np.where(both, 0.5 * (A[..., 0] + B[..., 0]), np.where(one, u_one, 0.0))
+    uv[:, :4, 1] = np.where(both, 0.5 * (A[..., 1] + B[..., 1]), np.where(one, single[..., 1], 0.0))
+    valid[:, :4] = both | one
+    lateral[:, :4] = np.where(one & ~sides_whole[:, None], cfg.single_side_extra_m, 0.0)
+    sigma = np.empty((D, N_CUES))
+    sigma[:, :4] = np.asarray(cfg.sigma_px)[None, :] + cfg.sigma_rel * box_h[:, None]
+    sigma[:, BOTTOM] = cfg.bottom_sigma_px + cfg.box_sigma_rel * box_h
+    sigma[:, TOP] = cfg.top_sigma_px + cfg.box_sigma_rel * box_h
+    if cfg.use_box_bottom:
+        ank_ok = ok[:, [_PA[ANKLE], _PB[ANKLE]]]
+        ank_v = np.where(ank_ok, kp[:, [_PA[ANKLE], _PB[ANKLE]], 1], -np.inf).max(axis=1)
+        gap = box[:, 3] - ank_v
+        vb = (~cut[:, 3] & valid[:, ANKLE] & (gap >= -0.02 * box_h)
+              & (gap <= cfg.bottom_max_below_ankle_frac * box_h))
+        uv[:, BOTTOM, 0] = np.where(lateral[:, ANKLE] == 0.0, uv[:, ANKLE, 0], box_cu)
+        uv[:, BOTTOM, 1] = box[:, 3] - cfg.bottom_offset_px
+        valid[:, BOTTOM] = vb
+        lateral[:, BOTTOM] = lateral[:, ANKLE]
+    if cfg.use_box_top:
+        uv[:, TOP, 0] = np.where(lateral[:, NECK] == 0.0, uv[:, NECK, 0], box_cu)
+        uv[:, TOP, 1] = box[:, 1]
+        valid[:, TOP] = ~cut[:, 1] & valid[:, NECK] & (box[:, 1] < uv[:, NECK, 1])
+        lateral[:, TOP] = lateral[:, NECK]
+    uv[~valid] = 0.0
+    width = box[:, 2] - box[:, 0]
+    width_valid = cfg.use_box_width & sides_whole & (width > 1.0)
+    # One side cut by the border: the other edge, u_bar +- f_x M_W / (2 z), is still a range cue.
+    edge = np.where(cut[:, 0] & ~cut[:, 2], 1, np.where(cut[:, 2] & ~cut[:, 0], -1, 0)) * int(cfg.use_box_width)
+    full = valid[:, :5].all(axis=1)
+    return [
+        JointObservation(uv[i], valid[i], sigma[i], lateral[i], float(width[i]), bool(width_valid[i]), box[i],
+                         tuple(bool(c) for c in cut[i]), bool(full[i]), float(box_h[i]), int(edge[i]))
+        for i in range(D)
+    ]
 
 
 @dataclass

@@ -33,6 +33,7 @@ each person has their own model; and a single frame is never trusted alone.
 
 from __future__ import annotations
 
+import bisect
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -77,6 +78,33 @@ class PersonPrior:
         return np.array([*self.height_std, 0.0, self.stature_std])
 
 
+def combine_fits(fits: list[PersonPrior]) -> PersonPrior:
+    """The person's model from all their fits so far: inverse-variance weighted mean.
+
+    Each refit sees a different subset of frames, and with a low camera the scale
+    of one fit wobbles by a few percent (the sole's ray is shallow); the far-range
+    location error follows the *latest* model, so averaging the successive fits
+    steadies it. The fits share frames, so the std reported is the smallest single
+    fit's, not the (overconfident) std of an average of independent estimates.
+    """
+    if len(fits) == 1:
+        return fits[0]
+    def avg(vals, stds):
+        w = 1.0 / np.maximum(np.asarray(stds, dtype=float), 1e-3) ** 2
+        return float(np.sum(w * np.asarray(vals)) / np.sum(w))
+
+    heights = np.array([avg([f.heights[j] for f in fits], [f.height_std[j] for f in fits]) for j in range(4)])
+    return PersonPrior(
+        stature=avg([f.stature for f in fits], [f.stature_std for f in fits]),
+        heights=heights,
+        width=avg([f.width for f in fits], [f.width_std for f in fits]),
+        stature_std=float(min(f.stature_std for f in fits)),
+        height_std=np.min([f.height_std for f in fits], axis=0),
+        width_std=float(min(f.width_std for f in fits)),
+        fitted=True, n_frames=max(f.n_frames for f in fits),
+    )
+
+
 @dataclass
 class PriorFit:
     prior: PersonPrior
@@ -97,14 +125,14 @@ class SampleWindow:
     """
 
     def __init__(self, cfg: PriorConfig):
-        self.edges = np.asarray(cfg.window_bands_m, dtype=float)
+        self.edges = sorted(float(e) for e in cfg.window_bands_m)
         nb = len(self.edges) + 1
         per = max(1, int(np.ceil(cfg.window / nb)))
         self.bands = [deque(maxlen=per) for _ in range(nb)]
         self.newest: JointObservation | None = None
 
     def add(self, o: JointObservation, range_m: float) -> None:
-        self.bands[int(np.searchsorted(self.edges, range_m))].append(o)
+        self.bands[bisect.bisect_left(self.edges, range_m)].append(o)
         self.newest = o
 
     def __len__(self) -> int:

@@ -24,10 +24,10 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import MerweScaledSigmaPoints
 
 from rpfd.geometry import CameraModel
-from rpfd.tracking.association import assign, iou, mahalanobis_costs
+from rpfd.tracking.association import iou, mahalanobis_costs
 from rpfd.tracking.config import TrackerConfig
 from rpfd.tracking.frames import base_to_odom_xy, odom_to_base_xy, pose_or_identity
-from rpfd.tracking.joints import ANKLE, NECK, JointObservation, extract, validate
+from rpfd.tracking.joints import ANKLE, NECK, JointObservation, extract
 from rpfd.tracking.tracker import TrackerBase, TrackState, _frame_image_size
 from rpfd.tracking.ukf import GateTable, GatedUKF
 from rpfd.types import FrameObservations, Pose2D, Track
@@ -111,7 +111,7 @@ class SingleJointTracker(TrackerBase):
         if T and D:
             dn = np.hypot(mean[:, None, 0] - z[None, :, 0], mean[:, None, 1] - z[None, :, 1])
             feasible &= dn <= self.sj.gate_px
-        pairs = assign(cost, feasible)
+        pairs = self._assign_cascade(cost, feasible)
         matched_t, matched_d = set(), set()
         for ti, k in pairs:
             tr, di = self.tracks[ti], det_ids[k]

@@ -39,12 +39,14 @@ def person_points(x: float, y: float, stature: float = 1.75) -> dict[int, np.nda
 def render_person(
     camera: CameraModel, x: float, y: float, stature: float = 1.75, width: float = 0.5,
     rng: np.random.Generator | None = None, kp_sigma: float = 0.0, box_sigma: float = 0.0,
-    drop: tuple[str, ...] = (), conf: float = 0.9, margin: float = 2.0, foot_toward: float = 0.06,
+    drop: tuple[str, ...] = (), conf: float = 0.9, margin: float = 2.0, foot_toward: float = 0.10, box_margin_px: float = 1.0,
 ) -> Detection | None:
     """One detection of a person at base_link (x, y); ``None`` if nothing of them is in the image.
 
     ``drop``: keypoint names to report as not seen (e.g. ``("left_knee",)``);
-    ``foot_toward``: the toes reach this far towards the camera (the box bottom is the nearest sole point).
+    ``foot_toward``: the toes reach this far towards the camera (the box bottom is the nearest sole point);
+    ``box_margin_px``: the box bottom lies this far below the sole (a detector's margin).
+    The defaults match the tracker's default cue model (``tracker.joints``).
     """
     kp = np.zeros((17, 3))
     for j, p in person_points(x, y, stature).items():
@@ -69,7 +71,7 @@ def render_person(
     uv = uv[np.all(np.isfinite(uv), axis=1)]
     if len(uv) == 0:
         return None
-    box = np.array([uv[:, 0].min(), uv[:, 1].min(), uv[:, 0].max(), uv[:, 1].max()])
+    box = np.array([uv[:, 0].min(), uv[:, 1].min(), uv[:, 0].max(), uv[:, 1].max() + box_margin_px])
     if rng is not None and box_sigma > 0:
         box = box + rng.normal(0.0, box_sigma, 4)
     box[[0, 2]] = np.clip(box[[0, 2]], 0, camera.width - 1)

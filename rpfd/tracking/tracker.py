@@ -26,7 +26,7 @@ Per frame (``update``):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints
@@ -36,16 +36,17 @@ from rpfd.geometry import CameraModel
 from rpfd.tracking.association import assign, iou, mahalanobis_costs
 from rpfd.tracking.config import TrackerConfig
 from rpfd.tracking.frames import base_to_odom_xy, odom_to_base_xy, pose_or_identity
-from rpfd.tracking.joints import BOTTOM, N_CUES, CueNoise, JointObservation, extract, validate
-from rpfd.tracking.measurement import CameraProjector, pixel_noise
-from rpfd.tracking.prior import PersonPrior, SampleWindow, fit_prior
+from rpfd.tracking.joints import BOTTOM, N_CUES, TOP, CueNoise, JointObservation, extract_all, validate
+from rpfd.tracking.measurement import CameraProjector
+from rpfd.tracking.prior import PersonPrior, SampleWindow, combine_fits, fit_prior
 from rpfd.tracking.ukf import GateTable, GatedUKF, batch_sigma_points, make_F, make_Q, make_spd
 from rpfd.types import FrameObservations, Pose2D, Track
 
 WIDTH_CUE = N_CUES  # index used for the box-width cue in birth bookkeeping
-# Association components: left edge, right edge, box bottom v, then the joints' u.
-_A_LEFT, _A_RIGHT, _A_BOTTOM = 0, 1, 2
-_N_ASSOC = 3 + 4
+# Association components: left edge, right edge, box bottom v, box top v, then the joints' u.
+_A_LEFT, _A_RIGHT, _A_BOTTOM, _A_TOP = 0, 1, 2, 3
+_A_JOINTS = 4
+_N_ASSOC = _A_JOINTS + 4
 # Row/column indices filling k 2x2 blocks on the diagonal of a (2k, 2k) matrix.
 _BLOCK_IDX = {
     k: (np.repeat(np.arange(2 * k), 2), np.concatenate([[2 * i, 2 * i + 1, 2 * i, 2 * i + 1] for i in range(k)]).astype(int)
@@ -72,10 +73,15 @@ class TrackState:
     samples: SampleWindow | None = None
     new_samples: int = 0
     n_fits: int = 0
+    fits: list | None = None
     reject_streak: int = 0
     # Per-frame scratch: sigma points and their projections.
     sigmas: np.ndarray | None = None
     pred: dict | None = None
+
+    def __post_init__(self) -> None:
+        if self.fits is None:
+            self.fits = []
 
     def public(self) -> Track:
         x = self.ukf.x
@@ -148,15 +154,16 @@ class TrackerBase:
 
     def _prune(self) -> None:
         lc = self.cfg.lifecycle
-        keep = []
-        for tr in self.tracks:
-            limit = lc.max_misses if tr.confirmed else lc.tentative_max_misses
-            a, b, d = tr.ukf.P[0, 0], tr.ukf.P[0, 1], tr.ukf.P[1, 1]
-            pos_std = math.sqrt(max(0.5 * (a + d) + math.sqrt(0.25 * (a - d) ** 2 + b * b), 0.0))  # 2x2 max eigenvalue
-            if tr.misses >= limit or pos_std > lc.max_pos_std_m or not np.all(np.isfinite(tr.ukf.x)):
-                continue
-            keep.append(tr)
-        self.tracks = keep
+        if self.tracks:
+            P = np.array([tr.ukf.P[:2, :2] for tr in self.tracks])
+            a, b, d = P[:, 0, 0], P[:, 0, 1], P[:, 1, 1]
+            pos_std = np.sqrt(np.maximum(0.5 * (a + d) + np.sqrt(0.25 * (a - d) ** 2 + b * b), 0.0))  # 2x2 max eig
+            finite = np.isfinite(np.array([tr.ukf.x for tr in self.tracks])).all(axis=1)
+            ok = (finite & (pos_std <= lc.max_pos_std_m)).tolist()
+            self.tracks = [
+                tr for tr, k in zip(self.tracks, ok)
+                if k and tr.misses < (lc.max_misses if tr.confirmed else lc.tentative_max_misses)
+            ]
         self._merge_duplicates()
 
     def _merge_duplicates(self) -> None:
@@ -184,6 +191,29 @@ class TrackerBase:
         self._close = close
         if drop:
             self.tracks = [tr for tr in self.tracks if tr.track_id not in drop]
+
+    def _assign_cascade(self, cost: np.ndarray, feasible: np.ndarray) -> list[tuple[int, int]]:
+        """Optimal assignment, confirmed tracks first, then tentative ones on the detections left.
+
+        A tentative track (often a false positive's) may not win a confirmed track's
+        person because it happens to be nearer in box space this frame.
+        """
+        if cost.size == 0:
+            return []
+        conf = np.array([tr.confirmed for tr in self.tracks], dtype=bool)
+        pairs: list[tuple[int, int]] = []
+        used = np.zeros(cost.shape[1], dtype=bool)
+        for rows in (np.flatnonzero(conf), np.flatnonzero(~conf)):
+            if len(rows) == 0:
+                continue
+            cols = np.flatnonzero(~used)
+            if len(cols) == 0:
+                break
+            sub = assign(cost[np.ix_(rows, cols)], feasible[np.ix_(rows, cols)])
+            for r, c in sub:
+                pairs.append((int(rows[r]), int(cols[c])))
+                used[cols[c]] = True
+        return pairs
 
     def _new_id(self) -> int:
         i = self.next_id
@@ -220,19 +250,20 @@ class VisibleJointTracker(TrackerBase):
         pose = pose_or_identity(frame.odom)
         size = _frame_image_size(frame, self.camera)
         amin = self.cfg.association.min_score
-        obs: list[JointObservation | None] = [
-            extract(d, size, self.cfg.joints) if float(d.score) >= amin else None for d in frame.detections
-        ]
+        keep = [i for i, d in enumerate(frame.detections) if float(d.score) >= amin]
+        obs: list[JointObservation | None] = [None] * len(frame.detections)
+        for i, o in zip(keep, extract_all([frame.detections[i] for i in keep], size, self.cfg.joints)):
+            obs[i] = o
         self.last_obs = obs
         self._predict_all(dt, pose)
 
         det_ids = [i for i, o in enumerate(obs) if o is not None]
         cost, d2, feasible = self._association_costs([obs[i] for i in det_ids])
-        pairs = assign(cost, feasible)
+        pairs = self._assign_cascade(cost, feasible)
         matched_t, matched_d = set(), set()
+        self._fuse([(self.tracks[ti], obs[det_ids[dj]], None) for ti, dj in pairs], pose)
         for ti, dj in pairs:
             tr, di = self.tracks[ti], det_ids[dj]
-            self._update_track(tr, obs[di], pose)
             self._mark_matched(tr, di, frame.detections[di])
             matched_t.add(ti)
             matched_d.add(dj)
@@ -307,7 +338,8 @@ class VisibleJointTracker(TrackerBase):
         A[..., _A_LEFT] = ug - 0.5 * w
         A[..., _A_RIGHT] = ug + 0.5 * w
         A[..., _A_BOTTOM] = v[..., BOTTOM]
-        A[..., 3:] = u[..., :4]
+        A[..., _A_TOP] = v[..., TOP]
+        A[..., _A_JOINTS:] = u[..., :4]
         Wm, Wc = self.points.Wm, self.points.Wc
         am = np.einsum("s,tsc->tc", Wm, A)
         dA = A - am[:, None, :]
@@ -326,10 +358,18 @@ class VisibleJointTracker(TrackerBase):
         lat = np.stack([-b0[:, 1] / rr, b0[:, 0] / rr], axis=-1)  # (T, 2) across the line of sight
         Jl = np.einsum("tjab,tb->tja", J[..., :2], lat)
         Lm = np.einsum("tja,tjc->tjac", Jl, Jl)
+        # The unscented transform of the projection is only meaningful when every sigma point
+        # lies well in front of the camera and the person is near the image: a track
+        # beside or behind the robot cannot be associated (it is out of view).
+        zmin = cam[..., :N_CUES + 2, 2].min(axis=(1, 2))
+        um = u[:, 0, N_CUES + 1]
+        W = self.camera.width
+        in_view = (zmin > 0.15) & (um > -W) & (um < 2 * W) & np.isfinite(am).all(axis=1)
         for t, tr in enumerate(tracks):
             tr.sigmas = sig[t]
-            tr.pred = {"u": u[t, :, :N_CUES], "v": v[t, :, :N_CUES], "w": w[t], "amean": am[t], "acov": acov[t],
-                       "bxy": bxy[t, 0], "G": G[t], "L": Lm[t]}
+            tr.pred = {"u": u[t, :, :N_CUES], "v": v[t, :, :N_CUES], "w": w[t], "ug": ug[t], "amean": am[t],
+                       "acov": acov[t],
+                       "bxy": bxy[t, 0], "G": G[t], "L": Lm[t], "in_view": bool(in_view[t])}
 
     def _hstd2(self, pr: PersonPrior) -> np.ndarray:
         """Cue height variance: within-person variability plus the prior's own uncertainty."""
@@ -347,79 +387,151 @@ class VisibleJointTracker(TrackerBase):
         z = np.zeros((D, _N_ASSOC))
         r = np.ones((D, _N_ASSOC))
         mask = np.zeros((D, _N_ASSOC), dtype=bool)
-        for d, o in enumerate(obs):
-            bw = max(o.width, 1.0)
-            se = a.edge_sigma_px + a.edge_rel_sigma * bw
-            z[d, _A_LEFT], z[d, _A_RIGHT] = o.box[0], o.box[2]
-            r[d, _A_LEFT] = r[d, _A_RIGHT] = se * se
-            mask[d, _A_LEFT] = not o.cut[0]
-            mask[d, _A_RIGHT] = not o.cut[2]
-            if a.use_bottom and o.valid[BOTTOM]:
-                z[d, _A_BOTTOM] = o.uv[BOTTOM, 1]
-                r[d, _A_BOTTOM] = (a.bottom_sigma_px + self.cfg.joints.box_sigma_rel * o.box_height) ** 2
-                mask[d, _A_BOTTOM] = True
-            if not mask[d, :3].any():
-                # Box useless (cut on both sides, no sole): fall back on the joints' u.
-                for j in range(4):
-                    if o.valid[j]:
-                        z[d, 3 + j] = o.uv[j, 0]
-                        r[d, 3 + j] = (o.sigma_px[j] + a.edge_rel_sigma * bw) ** 2
-                        mask[d, 3 + j] = True
-        return mahalanobis_costs(mean, cov, z, r, mask, self.assoc_gate)
+        if D:
+            box = np.array([o.box for o in obs])
+            cut = np.array([o.cut for o in obs])
+            valid = np.array([o.valid for o in obs])
+            uv = np.array([o.uv for o in obs])
+            bh = np.array([o.box_height for o in obs])
+            bw = np.maximum(box[:, 2] - box[:, 0], 1.0)
+            se2 = (a.edge_sigma_px + a.edge_rel_sigma * bw) ** 2
+            z[:, _A_LEFT], z[:, _A_RIGHT] = box[:, 0], box[:, 2]
+            r[:, _A_LEFT] = r[:, _A_RIGHT] = se2
+            mask[:, _A_LEFT], mask[:, _A_RIGHT] = ~cut[:, 0], ~cut[:, 2]
+            sv2 = (a.bottom_sigma_px + self.cfg.joints.box_sigma_rel * bh) ** 2
+            z[:, _A_BOTTOM], r[:, _A_BOTTOM] = uv[:, BOTTOM, 1], sv2
+            mask[:, _A_BOTTOM] = valid[:, BOTTOM] & a.use_bottom
+            z[:, _A_TOP], r[:, _A_TOP] = uv[:, TOP, 1], sv2
+            mask[:, _A_TOP] = valid[:, TOP] & a.use_top
+            # Box useless (cut on both sides, no sole, no head top): fall back on the joints' u.
+            none = ~mask[:, :_A_JOINTS].any(axis=1)
+            if none.any():
+                sp = np.array([o.sigma_px[:4] for o in obs])
+                z[:, _A_JOINTS:] = uv[:, :4, 0]
+                r[:, _A_JOINTS:] = (sp + a.edge_rel_sigma * bw[:, None]) ** 2
+                mask[:, _A_JOINTS:] = valid[:, :4] & none[:, None]
+        cost, d2, feasible = mahalanobis_costs(mean, cov, z, r, mask, self.assoc_gate)
+        if T and D:
+            out = np.array([not tr.pred["in_view"] for tr in self.tracks])
+            feasible[out] = False
+        return cost, d2, feasible
 
     # -- the UKF update with the visible cues (eq. 5) ---------------------------
     def _update_track(self, tr: TrackState, o: JointObservation, pose: Pose2D, exclude: int | None = None) -> int:
-        """Fuse a detection's cues; returns the number of accepted cues."""
-        if tr.pred is None:
-            self._predict_measurements(tr, pose)
-        pr = self._prior(tr)
-        valid = o.valid.copy()
-        width_ok = o.width_valid
-        if exclude is not None:
-            if exclude == WIDTH_CUE:
-                width_ok = False
+        """Fuse one detection's cues into one track; returns the number of accepted cues."""
+        return self._fuse([(tr, o, exclude)], pose)[0]
+
+    def _fuse(self, items: list[tuple[TrackState, JointObservation, int | None]], pose: Pose2D) -> list[int]:
+        """UKF updates (eq. 5) of many tracks, each with its own detection's visible cues.
+
+        Each update is the variable-length one of :meth:`GatedUKF.update` (tested equal):
+        the measurement is the stack of the cues this detection shows. For speed all
+        tracks are done in one batch in a fixed 13-row buffer (6 pixel cues + width)
+        where an absent or gated-out cue's rows are *zeroed*: its sigma-point
+        deviations, cross covariance and innovation are 0 and its block of S is the
+        identity, so its gain is exactly 0 and the other rows' S, P_xz, K are exactly
+        those of the shorter measurement (padding, not an approximation).
+        """
+        if not items:
+            return []
+        for tr, _, _ in items:
+            if tr.pred is None:
+                self._predict_measurements(tr, pose)
+        T = len(items)
+        trs = [it[0] for it in items]
+        obs = [it[1] for it in items]
+        cue_ok = np.array([o.valid for o in obs])  # (T, 6)
+        # Row 13: the box width, or the one whole edge of a box cut on one side.
+        side = np.array([0 if o.width_valid else o.edge_side for o in obs])
+        w_ok = np.array([o.width_valid or o.edge_side != 0 for o in obs])
+        for n, (_, _, exclude) in enumerate(items):
+            if exclude is not None:
+                if exclude == WIDTH_CUE:
+                    w_ok[n] = False
+                else:
+                    cue_ok[n, exclude] = False
+        nc = N_CUES
+        m = 2 * nc + 1
+        sig = np.stack([tr.sigmas for tr in trs])  # (T, S, 4)
+        zsig = np.empty((T, sig.shape[1], m))
+        zsig[:, :, 0:2 * nc:2] = np.stack([tr.pred["u"] for tr in trs])
+        zsig[:, :, 1:2 * nc:2] = np.stack([tr.pred["v"] for tr in trs])
+        wsig = np.stack([tr.pred["w"] for tr in trs])  # (T, S)
+        ugs = np.stack([tr.pred["ug"] for tr in trs])
+        zsig[:, :, -1] = np.where(side[:, None] == 0, wsig, ugs + 0.5 * side[:, None] * wsig)
+        uv = np.stack([o.uv for o in obs])
+        z = np.empty((T, m))
+        z[:, 0:2 * nc:2], z[:, 1:2 * nc:2] = uv[..., 0], uv[..., 1]
+        z[:, -1] = [o.width if o.width_valid else (o.edge_u if o.edge_side else 0.0) for o in obs]
+        # R: per-cue 2x2 pixel blocks (measurement.pixel_noise, geometry precomputed), width variance.
+        sp2 = np.stack([o.sigma_px for o in obs]) ** 2
+        lat2 = np.stack([o.lateral_extra_m for o in obs]) ** 2
+        Rb = np.stack([tr.pred["G"] for tr in trs]) + lat2[..., None, None] * np.stack([tr.pred["L"] for tr in trs])
+        Rb[..., 0, 0] += sp2
+        Rb[..., 1, 1] += sp2
+        R = np.zeros((T, m, m))
+        rr, cc = _BLOCK_IDX[nc]
+        R[:, rr, cc] = Rb.reshape(T, -1)
+        rel = np.array([math.hypot(self.noise.width_rel, self._prior(tr).width_std / self._prior(tr).width) for tr in trs])
+        w0 = wsig[:, 0]
+        se = self.cfg.association.edge_sigma_px
+        R[:, -1, -1] = np.where(side == 0, (rel * w0) ** 2, (0.5 * rel * w0) ** 2 + se * se)
+        Wm, Wc = self.points.Wm, self.points.Wc
+        zhat = np.einsum("s,tsm->tm", Wm, zsig)
+        X = np.stack([tr.ukf.x for tr in trs])
+        dX = sig - X[:, None, :]
+        g2, g1 = self.gate(2), self.gate(1)
+
+        def solve(keep_cue, keep_w):
+            rows = np.concatenate([np.repeat(keep_cue, 2, axis=1), keep_w[:, None]], axis=1)  # (T, m)
+            dZ = (zsig - zhat[:, None, :]) * rows[:, None, :]
+            S = np.einsum("s,tsm,tsn->tmn", Wc, dZ, dZ) + R * (rows[:, :, None] & rows[:, None, :])
+            S[:, np.arange(m), np.arange(m)] += ~rows  # identity on the padded rows
+            Pxz = np.einsum("s,tsi,tsm->tim", Wc, dX, dZ)
+            nu = (z - zhat) * rows
+            return S, Pxz, nu
+
+        S, Pxz, nu = solve(cue_ok, w_ok)
+        # Per-cue Mahalanobis gate on the marginal blocks of S.
+        i0 = np.arange(0, 2 * nc, 2)
+        a, b, d = S[:, i0, i0], S[:, i0, i0 + 1], S[:, i0 + 1, i0 + 1]
+        n0, n1 = nu[:, i0], nu[:, i0 + 1]
+        d2 = (d * n0 * n0 - 2.0 * b * n0 * n1 + a * n1 * n1) / (a * d - b * b)
+        acc_c = cue_ok & (d2 <= g2)
+        acc_w = w_ok & (nu[:, -1] ** 2 / S[:, -1, -1] <= g1)
+        if (acc_c != cue_ok).any() or (acc_w != w_ok).any():
+            S, Pxz, nu = solve(acc_c, acc_w)
+        K = np.linalg.solve(S, Pxz.transpose(0, 2, 1)).transpose(0, 2, 1)
+        Xn = X + np.einsum("tim,tm->ti", K, nu)
+        Pn = np.stack([tr.ukf.P for tr in trs]) - K @ S @ K.transpose(0, 2, 1)
+        Pn = 0.5 * (Pn + Pn.transpose(0, 2, 1))
+        sp = np.hypot(Xn[:, 2], Xn[:, 3])
+        fast = sp > self.cfg.ukf.max_speed
+        if fast.any():
+            Xn[fast, 2:] *= (self.cfg.ukf.max_speed / sp[fast])[:, None]
+        diag_ok = (Pn[:, np.arange(4), np.arange(4)] > 0).all(axis=1)
+        n_acc_a = acc_c.sum(axis=1) + acc_w
+        n_acc = n_acc_a.tolist()
+        any_cue = (cue_ok.any(axis=1) | w_ok).tolist()
+        ranges = np.hypot(*np.stack([tr.pred["bxy"] for tr in trs]).T).tolist()
+        for n, tr in enumerate(trs):
+            o = obs[n]
+            if n_acc[n]:
+                tr.ukf.x = Xn[n]
+                tr.ukf.P = Pn[n] if diag_ok[n] else make_spd(Pn[n])
+            if n_acc[n] == 0 and any_cue[n]:
+                tr.reject_streak += 1
+                if tr.reject_streak >= 3:
+                    # The detection keeps associating but no cue agrees with the state: re-locate.
+                    self._relocate(tr, o, pose)
             else:
-                valid[exclude] = False
-        js = np.flatnonzero(valid)
-        k = len(js)
-        if k == 0 and not width_ok:
-            return 0
-        P = tr.pred
-        m = 2 * k + (1 if width_ok else 0)
-        z = np.empty(m)
-        zsig = np.empty((tr.sigmas.shape[0], m))
-        z[0:2 * k:2] = o.uv[js, 0]
-        z[1:2 * k:2] = o.uv[js, 1]
-        zsig[:, 0:2 * k:2] = P["u"][:, js]
-        zsig[:, 1:2 * k:2] = P["v"][:, js]
-        R = np.zeros((m, m))
-        if k:
-            Rb = P["G"][js] + (o.lateral_extra_m[js] ** 2)[:, None, None] * P["L"][js]
-            Rb[:, 0, 0] += o.sigma_px[js] ** 2
-            Rb[:, 1, 1] += o.sigma_px[js] ** 2
-            rr, cc = _BLOCK_IDX[k]
-            R[rr, cc] = Rb.reshape(-1)
-        if width_ok:
-            z[-1] = o.width
-            zsig[:, -1] = P["w"]
-            rel = math.hypot(self.noise.width_rel, pr.width_std / pr.width)
-            R[-1, -1] = (rel * float(P["w"][0])) ** 2
-        acc = tr.ukf.update(z, tr.sigmas, zsig, R, k, self.gate(2), self.gate(1))
-        self._clamp_speed(tr.ukf)
-        n_acc = int(acc.sum())
-        if n_acc == 0:
-            tr.reject_streak += 1
-            if tr.reject_streak >= 3:
-                # The detection keeps associating but no cue agrees with the state: re-locate.
-                self._relocate(tr, o, pose)
-        else:
-            tr.reject_streak = 0
-        tr.pred = None
-        if o.anchored:
-            if tr.samples is None:
-                tr.samples = SampleWindow(self.cfg.prior)
-            tr.samples.add(o, float(np.hypot(*P["bxy"])))
-            tr.new_samples += 1
+                tr.reject_streak = 0
+            if o.anchored:
+                if tr.samples is None:
+                    tr.samples = SampleWindow(self.cfg.prior)
+                tr.samples.add(o, ranges[n])
+                tr.new_samples += 1
+            tr.pred = None
         return n_acc
 
     # -- birth (eq. 3 from the most informative cue) ----------------------------
@@ -528,7 +640,8 @@ class VisibleJointTracker(TrackerBase):
         pc = self.cfg.prior
         due = []
         for tr in self.tracks:
-            if tr.samples is None or len(tr.samples) < pc.min_frames:
+            # Tentative tracks (often false positives) wait: fits cost milliseconds.
+            if not tr.confirmed or tr.samples is None or len(tr.samples) < pc.min_frames:
                 continue
             gap = pc.min_frames if tr.n_fits == 0 else min(pc.refit_every * 2 ** (tr.n_fits - 1), 16 * pc.refit_every)
             if tr.new_samples >= gap:
@@ -540,17 +653,23 @@ class VisibleJointTracker(TrackerBase):
     def _refit(self, tr: TrackState, pose: Pose2D) -> None:
         pc = self.cfg.prior
         samples = tr.samples.select(pc.fit_frames)
-        newest_now = tr.detection_index is not None and tr.samples.newest is self.last_obs[tr.detection_index]
         fit = fit_prior(samples, self.proj, pc, self.noise, self._prior(tr), self.cfg.joints.width_ref_height_frac)
         tr.new_samples = 0
         tr.n_fits += 1
         if fit is None or not np.all(np.isfinite(fit.prior.heights)):
             return
-        tr.prior = fit.prior
-        if pc.recenter and newest_now:
-            # The fit's location of this very frame, with the new heights: move the state there
-            # so that the next cues, projected with the new model, fall inside the gates.
-            xy_o = base_to_odom_xy(fit.locations[-1], pose)
-            shift = xy_o - tr.ukf.x[:2]
-            if float(np.hypot(*shift)) < 1.0:
-                tr.ukf.x[:2] = xy_o
+        old = self._prior(tr)
+        tr.fits.append(fit.prior)
+        tr.prior = combine_fits(tr.fits) if pc.average_fits else fit.prior
+        if pc.recenter:
+            # A new model scales the person's heights about the camera, and ranges with them
+            # (h_j - gamma and the range scale together): move the track radially by the same
+            # factor and widen its radial std by the move, so that its next cues, projected
+            # with the new model, are neither inconsistent nor gated out.
+            k = tr.prior.stature / old.stature
+            bxy = odom_to_base_xy(tr.ukf.x[None, :2], pose)[0]
+            rng = float(np.hypot(*bxy))
+            if rng > 1e-3 and abs(k - 1.0) < 0.3:
+                tr.ukf.x[:2] = base_to_odom_xy(bxy * k, pose)
+                d = base_to_odom_xy(bxy / rng, pose) - base_to_odom_xy(np.zeros(2), pose)
+                tr.ukf.P[:2, :2] += ((k - 1.0) * rng) ** 2 * np.outer(d, d)

@@ -1,0 +1,176 @@
+"""Perception: detection + joints latency per frame (640x480, 1280x720), appearance cost per person, peak RSS.
+
+Frames are real pixels (vtest.avi from ``rpfd data fetch``) resized to each
+resolution, so that the decode and appearance costs see real people. Latency is
+the whole ``Detector.detect`` call (pad, resize, inference, decode). With
+``--identity`` it also measures how often nearest-appearance matching agrees
+with the true identity across frames (see rpfd.perception.appearance_eval).
+The CPU may be shared: run it on an idle machine for figures to rely on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+import cv2
+import numpy as np
+
+from rpfd.bench.stats import peak_rss_mb, summarize_ms
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--frames", type=int, default=200, help="timed frames per resolution (default 200)")
+    p.add_argument("--warmup", type=int, default=10, help="untimed frames first (default 10)")
+    p.add_argument("--sizes", default="640x480,1280x720", help="frame resolutions WxH, comma-separated")
+    p.add_argument("--input-size", type=int, default=None, help="MoveNet input size (default: profile, 256)")
+    p.add_argument("--threads", type=int, default=None, help="ONNX Runtime threads (default: profile, 2)")
+    p.add_argument("--spin", action="store_true", help="let ONNX Runtime threads busy-wait (perception.spin_threads)")
+    p.add_argument("--appearance", default="hsv,mobilenet",
+                   help="appearance backends to time, comma-separated (hsv, mobilenet); '' for none")
+    p.add_argument("--identity", action="store_true",
+                   help="also measure nearest-appearance identity agreement on all of vtest.avi (slow, ~1 min)")
+    p.add_argument("--profile", help="robot profile YAML (perception section)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+
+
+def _stream(n: int):
+    """n real frames of vtest.avi, looping, read one at a time (no frame store inflating the RSS figure)."""
+    from rpfd.perception.data import data_path
+
+    path = data_path("vtest.avi")
+    cap = cv2.VideoCapture(str(path))
+    i = 0
+    while i < n:
+        ok, img = cap.read()
+        if not ok:
+            cap.release()
+            cap = cv2.VideoCapture(str(path))
+            continue
+        yield img
+        i += 1
+    cap.release()
+
+
+def run(args: argparse.Namespace) -> int:
+    from rpfd.perception.appearance import HsvHistogram, MobileNetEmbedding
+    from rpfd.perception.base import create_detector
+    from rpfd.perception.models import model_path
+    from rpfd.profile import load_profile
+
+    cfg = load_profile(args.profile).perception
+    if args.input_size is not None:
+        cfg.movenet.input_size = args.input_size
+    if args.threads is not None:
+        cfg.threads = args.threads
+    if args.spin:
+        cfg.spin_threads = True
+    rss_start = peak_rss_mb()
+    det = create_detector(cfg)
+    result: dict = {"detector": cfg.detector, "input_size": cfg.movenet.input_size, "threads": cfg.threads,
+                    "spin_threads": cfg.spin_threads, "load_average_start": os.getloadavg()[0], "cores": os.cpu_count(),
+                    "source": "vtest.avi (real frames, resized)", "latency": {}, "appearance": {}}
+    sizes = args.sizes.split(",")
+    for spec in sizes:
+        w, h = (int(v) for v in spec.lower().split("x"))
+        ts, cpu, people, wall = [], [], 0, 0.0
+        for i, f in enumerate(_stream(args.frames + args.warmup)):
+            f = cv2.resize(f, (w, h), interpolation=cv2.INTER_LINEAR)  # untimed: the camera delivers this size
+            c0, t0 = time.process_time(), time.perf_counter()
+            d = det.detect(f)
+            dt, dc = time.perf_counter() - t0, time.process_time() - c0
+            if i >= args.warmup:
+                ts.append(dt)
+                cpu.append(dc)
+                wall += dt
+                people += len(d)
+        s = summarize_ms(ts)
+        # CPU seconds of all our threads per frame: less sensitive to other processes than wall time
+        # (on a shared CPU, wall time includes waiting for a core).
+        s["cpu_median_ms"] = float(np.median(cpu) * 1e3)
+        s["fps_median"] = 1e3 / s["median_ms"]
+        s["fps_mean"] = len(ts) / wall
+        s["people_per_frame"] = people / max(len(ts), 1)
+        result["latency"][spec] = s
+    result["peak_rss_mb_detection"] = peak_rss_mb()
+    # Appearance: cost per person on the first resolution's frames and detections (hsv first: RSS order).
+    w, h = (int(v) for v in sizes[0].lower().split("x"))
+    for name in [b for b in args.appearance.split(",") if b]:
+        if name == "hsv":
+            ex = HsvHistogram(cfg.appearance)
+        elif name == "mobilenet":
+            ex = MobileNetEmbedding(model_path("mobilenetv2-bottleneck", cfg.models_dir), cfg.appearance)
+        else:
+            raise SystemExit(f"unknown appearance backend {name}")
+        per_person = []
+        for i, f in enumerate(_stream(args.frames + args.warmup)):
+            f = cv2.resize(f, (w, h), interpolation=cv2.INTER_LINEAR)
+            d = det.detect(f)
+            if not d:
+                continue
+            t0 = time.perf_counter()
+            ex.features(f, d)
+            if i >= args.warmup:
+                per_person.append((time.perf_counter() - t0) / len(d))
+        s = summarize_ms(per_person)
+        s["dim"] = ex.dim
+        s["peak_rss_mb_after"] = peak_rss_mb()
+        result["appearance"][name] = s
+    result["peak_rss_mb"] = peak_rss_mb()
+    result["rss_mb_before_models"] = rss_start
+    if args.identity:
+        result["identity"] = identity_agreement(cfg, [b for b in args.appearance.split(",") if b])
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"perception bench: detector {result['detector']}, input {result['input_size']}, "
+          f"threads {result['threads']}, {args.frames} frames of {result['source']}; "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    for spec, s in result["latency"].items():
+        print(f"  {spec:>9}: median {s['median_ms']:.1f} ms  p95 {s['p95_ms']:.1f} ms  p99 {s['p99_ms']:.1f} ms  "
+              f"-> {s['fps_median']:.1f} fps at the median ({s['fps_mean']:.1f} fps mean), "
+              f"{s['people_per_frame']:.2f} people/frame; CPU {s['cpu_median_ms']:.1f} ms/frame (median)")
+    for name, s in result["appearance"].items():
+        if s.get("n"):
+            print(f"  appearance {name:<9}: median {s['median_ms']:.3f} ms/person  p95 {s['p95_ms']:.3f} ms  "
+                  f"({s['dim']}-d), peak RSS after it {s['peak_rss_mb_after']:.0f} MB")
+    print(f"  peak RSS: {result['rss_mb_before_models']:.0f} MB before the model, "
+          f"{result['peak_rss_mb_detection']:.0f} MB after detection, {result['peak_rss_mb']:.0f} MB at the end")
+    for row in result.get("identity", []):
+        print(f"  identity {row['backend']:<9} lag {row['lag']:>2} frames: agreement {row['agreement']:.3f} "
+              f"(chance {row['chance']:.3f}, {row['queries']} queries)")
+    return 0
+
+
+def identity_agreement(cfg, backends: list[str], max_frames: int | None = None) -> list[dict]:
+    """Nearest-appearance identity agreement on vtest.avi (all, or the first max_frames) at lags 10/30/60
+    frames (1/3/6 s)."""
+    from rpfd.perception.appearance import HsvHistogram, MobileNetEmbedding
+    from rpfd.perception.appearance_eval import link_tracklets, nearest_agreement
+    from rpfd.perception.cli import iter_frames
+    from rpfd.perception.data import data_path
+    from rpfd.perception.models import model_path
+    from rpfd.perception.movenet import MoveNetDetector
+
+    # Far view: 512 px input finds the small pedestrians (see docs/perception.md).
+    det = MoveNetDetector(model_path(cfg.movenet.model, cfg.models_dir), input_size=512, threads=cfg.threads,
+                          min_person_score=0.2)
+    imgs, frames = [], []
+    for fr in iter_frames(data_path("vtest.avi")):
+        if max_frames is not None and len(imgs) >= max_frames:
+            break
+        imgs.append(fr.image)
+        frames.append(det.detect(fr.image))
+    lab = link_tracklets(frames)
+    rows = []
+    for name in backends:
+        ex = HsvHistogram(cfg.appearance) if name == "hsv" else MobileNetEmbedding(
+            model_path("mobilenetv2-bottleneck", cfg.models_dir), cfg.appearance)
+        feats = [ex.features(im, d) for im, d in zip(imgs, frames)]
+        for lag in (10, 30, 60):
+            r = nearest_agreement(lab, feats, lag)
+            r["backend"] = name
+            rows.append(r)
+    return rows
