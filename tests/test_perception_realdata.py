@@ -167,8 +167,7 @@ def test_vtest_reads_whole_video():
 def test_appearance_identity_agreement_on_vtest():
     """The default appearance backend (hsv) agrees with the true identity far above chance, and at least
     as often as the MobileNetV2 embedding (the measurement behind the default; docs/perception.md)."""
-    pytest.importorskip("torch", reason="torch is the [torch] extra that scripts/setup.sh installs")
-    from rpfd.bench.perception import identity_agreement
+    from rpfd.bench.perception import identity_agreement  # needs torch: the [torch] extra of scripts/setup.sh
 
     rows = identity_agreement(PerceptionConfig(), ["hsv", "mobilenet"], max_frames=400)
     by = {(r["backend"], r["lag"]): r for r in rows}
@@ -202,3 +201,23 @@ def test_models_fetch_is_idempotent_and_detects_corruption(tmp_path, monkeypatch
         mm.fetch(["movenet-multipose"], tmp_path)
     with pytest.raises(ModelError, match="movenet-multipose.onnx.*not a loadable ONNX"):
         MoveNetDetector(onnx_file)
+
+
+def test_mobilenet_and_combined_appearance_on_real_people(default_detector):
+    """The CNN backend loads the fetched weights and embeds real people; hsv+mobilenet concatenates both."""
+    from rpfd.perception.appearance import create_appearance
+
+    img = _img("basketball1.png")
+    dets = default_detector.detect(img)
+    for backend, dim in (("mobilenet", 1280), ("hsv+mobilenet", 136 + 1280)):
+        ex = create_appearance(PerceptionConfig(appearance={"backend": backend}))
+        f = ex.features(img, dets)
+        assert len(f) == 2 and all(v.shape == (dim,) and np.isclose(np.linalg.norm(v), 1.0) for v in f)
+        assert float(f[0] @ f[1]) < 0.99  # two different people, two different vectors
+    # Same person, image shifted by 3 px: nearly the same embedding.
+    shifted = np.ascontiguousarray(np.roll(img, 3, axis=1))
+    d2 = default_detector.detect(shifted)
+    ex = create_appearance(PerceptionConfig(appearance={"backend": "mobilenet"}))
+    a = ex.features(img, [min(dets, key=lambda d: d.box[0])])[0]
+    b = ex.features(shifted, [min(d2, key=lambda d: d.box[0])])[0]
+    assert float(a @ b) > 0.9

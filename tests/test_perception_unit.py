@@ -221,6 +221,9 @@ def test_iter_frames_kinds_and_errors(tmp_path):
         iter_frames(tmp_path / "a.xyz")
     with pytest.raises(InputFormatError, match="input not found"):
         iter_frames(tmp_path / "missing.mp4")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(InputFormatError, match="empty: no images"):
+        iter_frames(tmp_path / "empty")  # checked at once, before any model is loaded
     vid = tmp_path / "v.avi"
     vw = cv2.VideoWriter(str(vid), cv2.VideoWriter_fourcc(*"MJPG"), 10, (64, 48))
     for i in range(5):
@@ -232,6 +235,9 @@ def test_iter_frames_kinds_and_errors(tmp_path):
     trunc.write_bytes(vid.read_bytes()[:200])
     with pytest.raises(InputFormatError, match="trunc.avi"):
         list(iter_frames(trunc))
+    (tmp_path / "text.mp4").write_text("not a video")
+    with pytest.raises(InputFormatError, match="text.mp4: cannot open video"):
+        iter_frames(tmp_path / "text.mp4")
 
 
 def test_camera_header_scaling():
@@ -332,9 +338,11 @@ def test_tfjs_patch_adds_missing_attrs():
 
 
 def test_perception_config_defaults_documented():
-    for cls in (PerceptionConfig,):
+    from rpfd.perception.config import AppearanceConfig, MoveNetConfig, TopDownConfig
+
+    for cls in (PerceptionConfig, MoveNetConfig, TopDownConfig, AppearanceConfig):
         for name, f in cls.model_fields.items():
-            assert f.description, f"perception.{name} has no description"
+            assert f.description, f"{cls.__name__}.{name} has no description"
 
 
 def test_mcap_log_images_are_frames(tmp_path):

@@ -101,9 +101,10 @@ class ControllerInfo:
 
 
 import os
-_EXP = dict(a=float(os.environ.get("EXP_ALPHA", 0)), t=float(os.environ.get("EXP_TAU", 0.05)), w=float(os.environ.get("EXP_WHEEL", 0.05)), acc=float(os.environ.get("EXP_ACC", 1)))
+_EXP = dict(a=float(os.environ.get("EXP_ALPHA", 0)), t=float(os.environ.get("EXP_TAU", 0.05)), w=float(os.environ.get("EXP_WHEEL", 0.05)), acc=float(os.environ.get("EXP_ACC", 1)), rt=float(os.environ.get("EXP_RT", 0.05)), m=float(os.environ.get("EXP_M", 0)))
 _EXP_ALPHA, _EXP_WHEEL, _EXP_ACC = _EXP["a"], _EXP["w"], _EXP["acc"]
-_BRAKE_TAU_S = _EXP["t"]  # tracking time constant while the braking profile limits the speed, s
+_BRAKE_TAU_S = _EXP["t"]
+_BRAKE_MARGIN_MPS = float(os.environ.get("EXP_BM", 0.05))  # within this of the braking envelope, track it closely  # tracking time constant while the braking profile limits the speed, s
 
 
 class _JerkLimited:
@@ -123,15 +124,17 @@ class _JerkLimited:
             return self.v.copy()
         dv = v_des - self.v
         n = float(np.linalg.norm(dv))
+        # |a| <= sqrt(2 j |dv|) (less one jerk step: the acceleration is cut at the step's end, not its start):
+        # the acceleration can fade to zero, within the jerk limit, by the set point; |a| >= a_floor near it, so
+        # the set point is reached in finite time instead of exponentially
+        a_floor = min(0.1 * a_max, 0.5 * j_max * dt, n / dt)  # the last step lands exactly, within the jerk limit
+        a_land = max(math.sqrt(2.0 * j_max * n) - j_max * dt, a_floor)
         if a_ff is not None:
-            # a moving set point (the braking profile): its own acceleration fed forward, the lag fed back
-            a_des = _clip_norm(a_ff + dv / max(tau, dt), a_max)
+            # a moving set point (the braking profile): its own acceleration fed forward, the lag fed back, the
+            # feedback within the landing rule below relative to the set point (it is not overshot)
+            a_des = _clip_norm(a_ff + _clip_norm(dv / max(tau, dt), a_land), a_max)
         else:
-            # |a| <= sqrt(2 j |dv|): the acceleration can fade to zero, within the jerk limit, by the set point;
-            # |a| >= a_floor near it, so the set point is reached in finite time instead of exponentially
-            a_lim = min(a_max, math.sqrt(2.0 * j_max * n))
-            a_floor = min(0.1 * a_max, 0.5 * j_max * dt, n / dt)  # the last step lands exactly, within jerk
-            mag = min(max(n / max(tau, dt), a_floor), a_lim)
+            mag = min(max(n / max(tau, dt), a_floor), a_land, a_max)
             a_des = dv * (mag / n) if n > 0 else np.zeros_like(dv)
         da = _clip_norm(a_des - self.a, j_max * dt)
         self.a = _clip_norm(self.a + da, a_max)
@@ -167,6 +170,7 @@ class FollowController:
         self._lost = True
         self._engaged = {"r": False, "t": False}  # distance-band hysteresis, radial and tangential
         self._braking: np.ndarray | None = None  # braking profile's acceleration while it limits the speed
+        self._brake_dir: np.ndarray | None = None  # holonomic: toward the person's stop point
         self.info = ControllerInfo()
 
     # ---- target bookkeeping ------------------------------------------------------------------
@@ -210,21 +214,23 @@ class FollowController:
         p = self._p_odom + _EXP_ALPHA * age * v + v * (float(np.linalg.norm(v)) / (2.0 * self.cfg.person_decel_mps2))
         return np.array(pose.to_base(float(p[0]), float(p[1])))
 
-    def _brake_limit(self, gap: float, accel: float) -> tuple[float, float]:
+    def _brake_limit(self, gap: float, accel: float, recede: float) -> tuple[float, float]:
         """Largest speed toward the person's stop point from which the robot, braking at
         ``approach_decel_mps2`` after its reaction time, stops ``gap`` m on (0 for gap <= 0), and the
         acceleration of that profile as the robot rides it (for the tracker's feed-forward)::
 
             v tau + v^2 / (2 a) <= gap  =>  v_lim = -a tau + sqrt((a tau)^2 + 2 a gap),   dv_lim/dt = -a v_lim / (v_lim + a tau)
 
-        ``accel`` = the robot's current acceleration toward the stop point (it must be undone first)."""
+        ``accel`` = the robot's current acceleration toward the stop point (it must be undone first),
+        ``recede`` = how fast the stop point moves away (the person's speed along the line to it, as if they
+        kept their speed: a person braking at ``person_decel_mps2`` holds it still)."""
         c = self.cfg
         a = c.approach_decel_mps2
         tau = self._brake_reaction_s(accel)
         if gap <= 0.0:
             return 0.0, 0.0
         v = -a * tau + math.sqrt((a * tau) ** 2 + 2.0 * a * gap)
-        return v, -a * v / (v + a * tau)
+        return v, min(0.0, a * (recede - v) / (v + a * tau))
 
     def _brake_reaction_s(self, accel: float) -> float:
         # the jerk-limited onset of the deceleration (from the current acceleration to -a: its equivalent dead
@@ -232,7 +238,7 @@ class FollowController:
         c = self.cfg
         j = c.max_linear_jerk_mps3
         a = c.approach_decel_mps2
-        return max(0.0, a + accel * _EXP_ACC) ** 2 / (2.0 * j * a) + _BRAKE_TAU_S + _EXP_WHEEL
+        return max(0.0, a + accel * _EXP_ACC) ** 2 / (2.0 * j * a) + _EXP["rt"] + _EXP_WHEEL
 
     def _band(self, key: str, e: float) -> float:
         """Distance dead band with hysteresis: at rest errors within ``distance_deadband_m`` are ignored
@@ -276,9 +282,13 @@ class FollowController:
         ds = float(np.hypot(p_stop[0], p_stop[1]))
         cs = float(p_stop[0]) / ds if ds > 1e-6 else 1.0
         if cs > 1e-3:
-            v_brake, a_brake = self._brake_limit(ds - c.follow_distance_m, float(self._lin.a[0]) * cs)
-            if v_brake / cs < v:
-                v, self._braking = v_brake / cs, np.array([a_brake / cs, 0.0])
+            v_brake, a_brake = self._brake_limit(ds - c.follow_distance_m - _EXP["m"], float(self._lin.a[0]) * cs,
+                                                 float(vp @ p_stop) / ds)
+            v_brake /= cs
+            if v_brake < max(v, v_now + _BRAKE_MARGIN_MPS):  # the envelope binds, or the robot is already near it
+                # track closely; feed the envelope's deceleration forward while it is the set point
+                self._braking = np.array([a_brake / cs if v_brake <= v else 0.0, 0.0])
+                v = min(v, v_brake)
         mode = "following"
         cos_th = math.cos(theta)
         if d < c.min_distance_m:
@@ -313,10 +323,12 @@ class FollowController:
         ds = float(np.hypot(p_stop[0], p_stop[1]))
         if ds > 1e-6:
             u_s = p_stop / ds
-            v_brake, a_brake = self._brake_limit(ds - c.follow_distance_m, float(self._lin.a @ u_s))
+            v_brake, a_brake = self._brake_limit(ds - c.follow_distance_m - _EXP["m"], float(self._lin.a @ u_s),
+                                                 float(vp @ u_s))
             excess = float(v @ u_s) - v_brake
-            if excess > 0.0:
-                v, self._braking = v - excess * u_s, a_brake * u_s
+            if excess > 0.0 or float(self._lin.v @ u_s) + _BRAKE_MARGIN_MPS > v_brake:
+                v, self._braking = v - max(excess, 0.0) * u_s, (a_brake if excess >= 0.0 else 0.0) * u_s
+                self._brake_dir = u_s
         # split into approach (along u_r) and the rest; the approach obeys the minimum distance
         v_app = float(v @ u_r)
         v_rest = v - v_app * u_r
@@ -369,7 +381,7 @@ class FollowController:
                 self._out_of_range = False
             elif d > c.max_range_m:
                 self._out_of_range = True
-            self._braking = None
+            self._braking, self._brake_dir = None, None
             if d < 1e-3:
                 v_des, w_des, mode = np.zeros(2), 0.0, "too_close"
             elif self._out_of_range:
@@ -380,8 +392,16 @@ class FollowController:
             else:
                 v_des, w_des, mode = self._law_diff(p, vp, d, theta, self._stop_point(pose))
             if self._braking is not None and mode == "following":
-                # riding the braking profile: track it closely (still acceleration- and jerk-limited)
-                tau, a_ff = min(tau, _BRAKE_TAU_S), self._braking
+                # riding the braking profile: track it closely (still acceleration- and jerk-limited); on a
+                # holonomic base only along the braking direction, sideways at the usual response (the error
+                # scaled so), so that sideways noise does not take the acceleration budget of the braking
+                tau_b = min(tau, _BRAKE_TAU_S)
+                if self.base == "holonomic" and self._brake_dir is not None:
+                    u = self._brake_dir
+                    dv = np.asarray(v_des, dtype=float) - self._lin.v
+                    dv_perp = dv - float(dv @ u) * u
+                    v_des = np.asarray(v_des, dtype=float) - dv_perp * (1.0 - tau_b / tau)
+                tau, a_ff = tau_b, self._braking
             if mode == "too_close" and d > 1e-3 and float(self._lin.v @ (p / d)) > 0.01:
                 # still closing in on a person inside min_distance: brake now, smoothness comes second
                 j_lin = 1e9

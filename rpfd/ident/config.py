@@ -92,6 +92,12 @@ class ReidConfig(Section):
         0.5, ge=0, description="a new track appearing within gate_m of where a re-identification candidate's "
         "track ended, at most this long before, continues that candidate's count of frames (a tracker "
         "fragmenting a person's track does not restart the evidence), s")
+    image_gate_s: float = Field(
+        0.5, ge=0, description="image gate: for this long after the last sighting (robot yaw unchanged), a "
+        "track whose box centre is near the last box counts as inside the motion gate (0 = ground gate only), s")
+    image_gate_frac: float = Field(
+        1.0, gt=0, description="image gate radius, as a fraction of max(box width, box height / 2) of the last "
+        "sighting")
     gate_m: float = Field(
         0.8, gt=0, description="motion gate: base radius around the target's predicted position, m")
     gate_growth_mps: float = Field(

@@ -91,6 +91,8 @@ class _Anchor:
     y: float
     vx: float
     vy: float
+    box: np.ndarray | None = None  # the sighting's box, when it was a fresh detection
+    yaw: float = 0.0  # robot yaw in odom at the sighting (the image gate needs a still camera)
 
     def predict(self, t: float, max_dt: float) -> tuple[float, float]:
         dt = min(max(t - self.t, 0.0), max_dt)
@@ -156,6 +158,7 @@ class Identifier:
         self._target: int | None = None
         self._conf = 0.0
         self._anchor: _Anchor | None = None
+        self._yaw = 0.0
         self._streak: dict[int, int] = {}
         self._strong: dict[int, int] = {}  # consecutive frames above strong_above, per candidate
         self._cand_pos: dict[int, tuple[float, float]] = {}  # last odom position of each candidate
@@ -185,6 +188,7 @@ class Identifier:
     def _update(self, frame: FrameObservations, tracks: list[Track]) -> TargetEstimate:
         t = float(frame.t)
         pose = frame.odom if frame.odom is not None else Pose2D()
+        self._yaw = pose.yaw
         by_id = {tr.track_id: tr for tr in tracks}
         feats = {tr.track_id: (self.model.prepare(tr.feature) if tr.detection_index is not None else None)
                  for tr in tracks}
@@ -228,7 +232,7 @@ class Identifier:
         self._clear_candidates()
         self._suspect = None
         self._pending_box = None
-        self._anchor = _Anchor(t, track.x, track.y, track.vx, track.vy)
+        self._anchor = self._anchor_of(t, track)
         self._event(t, "select", track.track_id, reason)
 
     def _explicit_choices(self, frame: FrameObservations, tracks: list[Track], by_id: dict[int, Track],
@@ -284,14 +288,35 @@ class Identifier:
         since = min(since, self.cfg.reid.max_predict_s)
         return self.cfg.reid.gate_m + self.cfg.reid.gate_growth_mps * since
 
+    def _anchor_of(self, t: float, tr: Track) -> _Anchor:
+        box = None if (tr.box is None or tr.detection_index is None) else np.asarray(tr.box, dtype=float)
+        return _Anchor(t, tr.x, tr.y, tr.vx, tr.vy, box, self._yaw)
+
     def _motion(self, t: float, tr: Track) -> tuple[float, bool]:
-        """Motion consistency m of a track with the target's predicted position, and whether it is in the gate."""
+        """Motion consistency m of a track with the target's predicted position, and whether it is in the gate.
+
+        In the gate: within g of the predicted ground position, or (image gate) its box centre within
+        ``image_gate_frac`` max(w, h/2) of the last sighting's box, less than ``image_gate_s`` later and
+        with the robot's yaw unchanged by more than 5 deg. Ground positions of a far or badly
+        calibrated view are noisy; a track restarted next to where the target's ended is not.
+        """
         if self._anchor is None:
             return 1.0, True
-        px, py = self._anchor.predict(t, self.cfg.reid.max_predict_s)
+        a = self._anchor
+        px, py = a.predict(t, self.cfg.reid.max_predict_s)
         g = self._gate(t)
         d2 = (tr.x - px) ** 2 + (tr.y - py) ** 2
-        return math.exp(-0.5 * d2 / (g * g)), d2 <= g * g
+        m = math.exp(-0.5 * d2 / (g * g))
+        if d2 <= g * g:
+            return m, True
+        rc = self.cfg.reid
+        if (a.box is None or tr.box is None or tr.detection_index is None or t - a.t > rc.image_gate_s
+                or abs((self._yaw - a.yaw + math.pi) % (2 * math.pi) - math.pi) > math.radians(5.0)):
+            return m, False
+        w, h = a.box[2] - a.box[0], a.box[3] - a.box[1]
+        d = math.hypot(0.5 * (tr.box[0] + tr.box[2] - a.box[0] - a.box[2]),
+                       0.5 * (tr.box[1] + tr.box[3] - a.box[1] - a.box[3]))
+        return m, d <= rc.image_gate_frac * max(w, 0.5 * h)
 
     def _fuse(self, app: float | None, motion: float) -> float:
         """c_frame = a ((1 - w_m) + w_m m): motion can only lower the appearance evidence."""
@@ -353,7 +378,7 @@ class Identifier:
             # The anchor of the motion gate follows the track only on clean, confident sightings: behind
             # a nearer person the tracker may swap identities, and a doubtful look may be such a swap;
             # then the gate stays on the target's own predicted path.
-            self._anchor = _Anchor(t, tr.x, tr.y, tr.vx, tr.vy)
+            self._anchor = self._anchor_of(t, tr)
         if observed and f is not None and not overlapped \
                 and self._conf >= self.cfg.appearance.learn_min_confidence:
             self._learn(tr, tracks, feats)
@@ -430,7 +455,7 @@ class Identifier:
         self._conf = float(max(conf, self.cfg.reid.accept_above))
         self._clear_candidates()
         self._suspect = None
-        self._anchor = _Anchor(t, tr.x, tr.y, tr.vx, tr.vy)
+        self._anchor = self._anchor_of(t, tr)
         self._event(t, kind, tr.track_id, detail)
 
     def _reidentify(self, t: float, tracks: list[Track], by_id: dict[int, Track],
@@ -460,12 +485,16 @@ class Identifier:
                     self._streak[tr.track_id], self._strong[tr.track_id] = st, sg
             self._cand_pos[tr.track_id] = (tr.x, tr.y)
         apps = [self.scores.get(tr.track_id) for tr in cands]
+        n_in_gate = sum(self._motion(t, tr)[1] for tr in cands)
         best, best_score, best_app = None, -1.0, 0.0
         top = 0.0
         for tr, a in zip(cands, apps):
             motion, in_gate = self._motion(t, tr)
-            if a is None:  # lost before any appearance was learnt: motion alone, the slow way
-                passes, need = in_gate, rc.accept_frames
+            if a is None:  # lost before any appearance was learnt: motion alone
+                # The only person inside the gate is unambiguous (the tracker restarted the target's
+                # track); with several, wait the full accept_frames.
+                passes = in_gate
+                need = rc.accept_frames_gated if n_in_gate == 1 else rc.accept_frames
                 a_val = motion
             else:
                 a_val = float(a)

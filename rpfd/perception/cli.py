@@ -69,10 +69,15 @@ def read_image(path: Path) -> np.ndarray:
     return img
 
 
-def _iter_video(path: Path, fps: float) -> Iterator[InputFrame]:
+def _open_video(path: Path) -> cv2.VideoCapture:
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
         raise InputFormatError("cannot open video (unreadable, truncated or unsupported codec)", path=str(path))
+    return cap
+
+
+def _iter_video(path: Path, fps: float, cap: cv2.VideoCapture | None = None) -> Iterator[InputFrame]:
+    cap = cap if cap is not None else _open_video(path)
     try:
         vfps = cap.get(cv2.CAP_PROP_FPS)
         vfps = vfps if vfps and np.isfinite(vfps) and vfps > 0 else fps
@@ -90,10 +95,14 @@ def _iter_video(path: Path, fps: float) -> Iterator[InputFrame]:
         cap.release()
 
 
-def _iter_folder(path: Path, fps: float) -> Iterator[InputFrame]:
+def _folder_files(path: Path) -> list[Path]:
     files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
     if not files:
         raise InputFormatError(f"no images ({', '.join(sorted(IMAGE_SUFFIXES))}) in folder", path=str(path))
+    return files
+
+
+def _iter_folder(files: list[Path], fps: float) -> Iterator[InputFrame]:
     for i, f in enumerate(files):
         yield InputFrame(t=i / fps, image=read_image(f), name=f.name)
 
@@ -123,14 +132,14 @@ def iter_frames(path: str | Path, fps: float = 10.0) -> Iterator[InputFrame]:
     if not p.exists():
         raise InputFormatError("input not found", path=str(p))
     if p.is_dir():
-        return _iter_folder(p, fps)
+        return _iter_folder(_folder_files(p), fps)
     s = p.suffix.lower()
     if s in FRAME_READERS:
         return FRAME_READERS[s](p, fps)
     if s in IMAGE_SUFFIXES:
         return iter([InputFrame(t=0.0, image=read_image(p), name=p.name)])
     if s in VIDEO_SUFFIXES:
-        return _iter_video(p, fps)
+        return _iter_video(p, fps, _open_video(p))  # opened now: a bad file fails before any model loads
     known = sorted(IMAGE_SUFFIXES | VIDEO_SUFFIXES | set(FRAME_READERS))
     raise InputFormatError(f"unsupported input format '{s or '(none)'}' (known: {' '.join(known)}, or a folder)",
                            path=str(p))

@@ -107,16 +107,17 @@ class SimWorld:
         self.cfg = cfg
         self.driver = driver
         self.camera = camera
-        people, noise = list(cfg.people), cfg.noise
+        people, noise, obstacles = list(cfg.people), cfg.noise, []
         if cfg.scenario is not None:
             preset = PRESETS[cfg.scenario]
-            people, noise = list(preset.people), preset.noise
+            people, noise, obstacles = list(preset.people), preset.noise, list(preset.obstacles)
         scen = ScenarioConfig(name=cfg.scenario or "closed-loop", camera=profile.camera, duration=cfg.duration_s + 2.0,
                               fps=cfg.camera_fps, people=people, noise=noise, feature_dim=cfg.feature_dim)
         rng = np.random.default_rng(cfg.seed)
         rng_people, self._rng_render = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 2))
         self.people = build_people(scen, rng_people)
         self.noise = noise
+        self.obstacles = obstacles  # static occluders of a preset scene (world frame)
         self.t = 0.0
         self.frame_index = 0
         self._target_named = False
@@ -158,7 +159,8 @@ class SimWorld:
         """The camera's detections now; ``t_pipeline`` stamps the frame on the pipeline clock."""
         pose = self.robot_pose()
         odom = self.driver.odometry().pose
-        res = render_frame(self.camera, pose, self.people, self.t, self._rng_render, self.noise, odom=odom)
+        res = render_frame(self.camera, pose, self.people, self.t, self._rng_render, self.noise, odom=odom,
+                           obstacles=self.obstacles)
         fo = res.frame
         fo.t = float(t_pipeline)
         tv = res.views.get(0)

@@ -30,7 +30,12 @@ class JointsConfig(Section):
     sigma_px: tuple[float, float, float, float] = Field(
         (3.0, 3.0, 3.0, 3.0), description="pixel noise std of neck, hip, knee, ankle keypoints, constant part, px")
     sigma_rel: float = Field(
-        0.012, ge=0.0, le=0.5, description="keypoint pixel noise std per px of box height (detector error scales with size)")
+        0.012, ge=0.0, le=0.5,
+        description="shoulder keypoint pixel noise std per px of box height (detector error scales with size)")
+    sigma_rel_factor: tuple[float, float, float, float] = Field(
+        (1.0, 1.35, 1.10, 1.13),
+        description="sigma_rel of neck, hip, knee, ankle relative to the shoulders': COCO's per-keypoint "
+                    "annotation spreads (OKS sigmas .079 / .107 / .087 / .089): hips are hardest to place")
     sigma_height_m: tuple[float, float, float, float] = Field(
         (0.03, 0.03, 0.04, 0.05),
         description="std of the joint's height about its prior (posture, sway; ankle: up to 10 cm swing), m")
@@ -49,7 +54,7 @@ class JointsConfig(Section):
                     "(toes, and in a stride the leading or trailing foot: 0.17..0.48 m for a 1.6 m walker), m")
     bottom_sigma_horizontal_m: float = Field(0.12, ge=0.0, le=1.0, description="horizontal std of that sole point, m")
     bottom_offset_px: float = Field(
-        1.0, ge=-20.0, le=20.0, description="the detector's box bottom lies this far below the sole's pixel, px")
+        0.0, ge=-20.0, le=20.0, description="the detector's box bottom lies this far below the sole's pixel, px")
     bottom_sigma_height_m: float = Field(0.03, ge=0.0, le=0.5, description="height std of the lowest sole point, m")
     bottom_max_below_ankle_frac: float = Field(
         0.2, ge=0.0, le=1.0,

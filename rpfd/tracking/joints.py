@@ -175,7 +175,7 @@ def extract_all(dets: list[Detection], image_size: tuple[int, int], cfg: JointsC
     valid[:, :4] = both | one
     lateral[:, :4] = np.where(one & ~sides_whole[:, None], cfg.single_side_extra_m, 0.0)
     sigma = np.empty((D, N_CUES))
-    sigma[:, :4] = np.asarray(cfg.sigma_px)[None, :] + cfg.sigma_rel * box_h[:, None]
+    sigma[:, :4] = np.asarray(cfg.sigma_px)[None, :] + cfg.sigma_rel * np.asarray(cfg.sigma_rel_factor)[None, :] * box_h[:, None]
     sigma[:, BOTTOM] = cfg.bottom_sigma_px + cfg.box_sigma_rel * box_h
     sigma[:, TOP] = cfg.top_sigma_px + cfg.box_sigma_rel * box_h
     if cfg.use_box_bottom:
