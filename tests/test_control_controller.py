@@ -178,6 +178,8 @@ def test_bad_base():
     ({"search_angular_rads": 9.0}, "controller.search_angular_rads"),
     ({"max_linear_accel_mps2": 0}, "controller.max_linear_accel_mps2"),
     ({"kp": 1}, "controller.kp: unknown key"),
+    ({"approach_decel_mps2": 1.5}, "controller.approach_decel_mps2: Value error, must not exceed max_linear_accel"),
+    ({"distance_settle_m": 0.2}, "controller.distance_settle_m: Value error, must not exceed distance_deadband_m"),
 ])
 def test_impossible_limits_name_the_key(section, key):
     with pytest.raises(ProfileError) as ei:
@@ -196,3 +198,58 @@ def test_nan_target_is_lost():
     ctl = FollowController(ControllerConfig(), "diff")
     c = ctl.update(target(0.0, math.nan, 0.0), 0.0)
     assert c == Twist() and ctl.info.mode == "lost"
+
+
+def test_braking_envelope_stops_within_the_gap():
+    cfg = ControllerConfig()
+    ctl = FollowController(cfg, "diff")
+    for gap in (0.05, 0.3, 1.0, 3.0):
+        v, a_ff = ctl._brake_limit(gap, 0.0, 0.0)
+        tau = ctl._brake_reaction_s(0.0)
+        assert v * tau + v * v / (2 * cfg.approach_decel_mps2) == pytest.approx(gap)
+        assert -cfg.approach_decel_mps2 <= a_ff < 0.0  # riding it toward a still stop point decelerates
+        assert ctl._brake_limit(gap, 0.0, v)[1] == 0.0  # ...not when the stop point recedes as fast
+        assert ctl._brake_limit(gap, 0.5, 0.0)[0] < v  # still accelerating: that has to be undone first
+    assert ctl._brake_limit(0.0, 0.0, 0.0) == (0.0, 0.0) and ctl._brake_limit(-0.2, 0.0, 0.0)[0] == 0.0
+
+
+def test_braking_envelope_counts_the_persons_own_stopping_distance():
+    """A person walking away is not braked for as if they were standing: they stop farther on."""
+    walking = FollowController(ControllerConfig(), "diff")
+    standing = FollowController(ControllerConfig(), "diff")
+    for k in range(20):
+        walking.update(target(k * DT, 2.4, 0.0, vx=1.0), k * DT)
+        standing.update(target(k * DT, 2.4, 0.0), k * DT)
+    # the walking person's stop point is 1^2 / (2 a_p) = 0.5 m farther: the robot may keep going faster
+    assert walking.info.desired.vx > standing.info.desired.vx + 0.3
+    assert standing.info.desired.vx <= walking._brake_limit(0.4, 0.0, 0.0)[0] + 1e-9
+
+
+def test_dead_band_hysteresis_closes_real_errors_fully():
+    """An error between the band and twice it: ignored on a noisy frame, closed once it persists."""
+    cfg = ControllerConfig()
+    ctl = FollowController(cfg, "diff")
+    run_static(ctl, 2.15, 0.0, 0.1)
+    assert ctl.info.desired.vx == pytest.approx(cfg.k_distance * 0.15 * 0.5)  # soft band: half
+    run_static(ctl, 2.15, 0.0, 0.5, t0=0.1)
+    assert ctl.info.desired.vx == pytest.approx(cfg.k_distance * 0.15)  # engaged: the whole error
+    run_static(ctl, 2.01, 0.0, 0.1, t0=0.6)
+    assert ctl.info.desired.vx == 0.0  # within distance_settle_m: done, the wide band again
+    run_static(ctl, 2.09, 0.0, 0.1, t0=0.7)
+    assert ctl.info.desired.vx == 0.0
+
+
+def test_settle_reverse_only_when_enabled_and_the_person_stands():
+    ctl = FollowController(ControllerConfig(), "diff")
+    cmds = run_static(ctl, 1.8, 0.0, 2.0)
+    assert all(c.vx == 0.0 for c in cmds)  # default: never reverses without back_off
+    ctl = FollowController(ControllerConfig(settle_reverse_mps=0.1), "diff")
+    cmds = run_static(ctl, 1.8, 0.0, 2.0)
+    assert cmds[-1].vx == pytest.approx(-0.1) and min(c.vx for c in cmds) >= -0.1 - 1e-12
+    ctl = FollowController(ControllerConfig(settle_reverse_mps=0.1), "diff")
+    for k in range(100):  # the person walks toward the robot: not a settling overshoot, no reversing
+        c = ctl.update(target(k * DT, 1.8, 0.0, vx=-0.5), k * DT)
+        assert c.vx >= 0.0
+    ctl = FollowController(ControllerConfig(settle_reverse_mps=0.1), "holonomic")
+    cmds = run_static(ctl, 1.8, 0.0, 2.0)
+    assert cmds[-1].vx == pytest.approx(-0.1, abs=1e-6)

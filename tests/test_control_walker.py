@@ -40,7 +40,54 @@ def test_without_back_off_robot_never_approaches_inside_min_distance():
     assert np.all(r.sent[:, 0] >= -1e-12)
 
 
+def _toward_person(r):
+    """The sent velocity's component toward the person (m/s; < 0 = reversing away), per tick."""
+    yaw = r.robot[:, 2]
+    vx = np.cos(yaw) * r.sent[:, 0] - np.sin(yaw) * r.sent[:, 1]
+    vy = np.sin(yaw) * r.sent[:, 0] + np.cos(yaw) * r.sent[:, 1]
+    u = r.person - r.robot[:, :2]
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return vx * u[:, 0] + vy * u[:, 1]
+
+
 def test_simulation_is_deterministic():
     a = simulate("turning", CFG, seed=5).metrics()
     b = simulate("turning", CFG, seed=5).metrics()
     assert a == b
+
+
+
+
+@pytest.mark.parametrize("model", ["dingo-d", "dingo-o"])
+@pytest.mark.parametrize("scenario", ["straight", "stop_and_go"])
+def test_brakes_for_a_stopping_person_without_overshooting(scenario, model):
+    """Exact estimates: the braking envelope stops the robot at the follow distance (within 5 cm), no reverse."""
+    cfg = ControllerConfig()
+    r = simulate(scenario, cfg, model=model, seed=1, noise_m=0.0, velocity_noise_mps=0.0)
+    m = r.metrics()
+    assert m["overshoot_m"] < 0.05
+    assert abs(m["settled_error_m"]) < 0.05
+    assert _toward_person(r).min() >= -0.01  # it did not reverse
+    assert m["max_jerk_mps3"] <= cfg.max_linear_jerk_mps3 + 1e-6
+    assert m["max_accel_mps2"] <= cfg.max_linear_accel_mps2 + 1e-6
+
+
+@pytest.mark.parametrize("model", ["dingo-d", "dingo-o"])
+@pytest.mark.parametrize("scenario", ["straight", "stop_and_go"])
+def test_settles_at_the_follow_distance_after_the_walker_stops(scenario, model):
+    """Noisy estimates (5 cm, 0.1 m/s per frame): the settled distance is within 0.1 m of the follow distance.
+
+    Without any reversing the residual overshoot (estimate noise while braking) stays well under the
+    0.27 m the robot used to settle at; with ``settle_reverse_mps`` it is recovered slowly."""
+    base = ControllerConfig()
+    r = simulate(scenario, base, model=model, seed=1)
+    m = r.metrics()
+    assert m["overshoot_m"] < 0.15 and m["settled_error_m"] > -0.15
+    assert _toward_person(r).min() >= -0.01  # no reversing unless enabled
+    cfg = ControllerConfig(settle_reverse_mps=0.1)
+    r = simulate(scenario, cfg, model=model, seed=1)
+    m = r.metrics()
+    assert abs(m["settled_error_m"]) < 0.1
+    assert m["min_distance_m"] >= cfg.min_distance_m
+    assert m["max_jerk_mps3"] <= cfg.max_linear_jerk_mps3 + 1e-6
+    assert _toward_person(r).min() >= -cfg.settle_reverse_mps - 0.01  # slow

@@ -185,15 +185,43 @@ def test_coasting_target_reports_prediction_and_base_link():
 
 
 def test_lost_during_training_uses_motion_only():
+    """No appearance model yet: the only person inside the gate is taken after 2 frames, two need 5."""
+    looks = Looks()
+    for others, need in (([], 2), ([(9, 3.3, 0.3)], 5)):
+        ident = make_identifier(None, CAM)
+        tracks = [person(1, 3.0, 0.0, looks("target"), index=0)]
+        ident.update(frame_for(0.0, tracks, target=0), tracks)
+        est = run(ident, 0.1, [])
+        assert est.state == "lost"
+        got = []
+        for k in range(6):
+            tracks = [person(4, 3.1, 0.0, looks("target"), index=0)] + [
+                person(tid, x, y, looks("b"), index=1 + n) for n, (tid, x, y) in enumerate(others)]
+            got.append(run(ident, 0.2 + 0.1 * k, tracks).track_id)
+        assert got[:need - 1] == [None] * (need - 1) and got[need - 1] == 4, (others, got)
+        assert ident.state in (IdentState.TRAINING, IdentState.TRACKING)
+
+
+def test_image_gate_takes_a_restarted_track_next_to_the_last_box():
+    """A far view whose ground positions jump: a new track beside the last box is inside the gate."""
     looks = Looks()
     ident = make_identifier(None, CAM)
     tracks = [person(1, 3.0, 0.0, looks("target"), index=0)]
     ident.update(frame_for(0.0, tracks, target=0), tracks)
-    est = run(ident, 0.1, [])
-    assert est.state == "lost"
-    got = [run(ident, 0.2 + 0.1 * k, [person(4, 3.1, 0.0, looks("target"), index=0)]).track_id for k in range(6)]
-    assert got[:4] == [None] * 4 and got[4] == 4
-    assert ident.state in (IdentState.TRAINING, IdentState.TRACKING)
+    run(ident, 0.1, [])
+    # The new track's ground position is 2 m off (noisy range), its box is where the old one was.
+    tr = person(4, 5.0, 0.0, looks("target"), index=0)
+    tr.box = person(1, 3.0, 0.0).box + 3.0
+    got = [run(ident, 0.2 + 0.1 * k, [tr]).track_id for k in range(3)]
+    assert got == [None, 4, 4]
+    # With the image gate off, motion alone waits for the full count (and the track is outside the gate).
+    from rpfd.ident.config import ReidConfig as RC
+    ident = make_identifier(IdentificationConfig(reid=RC(image_gate_s=0.0)), CAM)
+    ident.update(frame_for(0.0, [person(1, 3.0, 0.0, looks("target"), index=0)], target=0),
+                 [person(1, 3.0, 0.0, looks("target"), index=0)])
+    run(ident, 0.1, [])
+    got = [run(ident, 0.2 + 0.1 * k, [tr]).track_id for k in range(3)]
+    assert got == [None, None, None]
 
 
 def test_evidence_survives_a_fragmented_track():

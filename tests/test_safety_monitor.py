@@ -299,3 +299,77 @@ def test_signal_path_stops_the_wheels(tmp_path, sig):
             p.kill()
     assert p.returncode == 0
     assert out.strip() == "STOPPED 0.0 0.0 False"
+
+
+def _records(caplog, level):
+    return [r for r in caplog.records if r.name == "rpfd.control.safety" and r.levelno == level]
+
+
+def test_start_up_conditions_log_at_info_not_warning(caplog):
+    """Motors being configured, no estimate and no command yet: expected while coming up, not faults."""
+    import logging
+
+    from drivers.base import DriverStatus
+
+    caplog.set_level(logging.DEBUG, logger="rpfd.control.safety")
+    mon = SafetyMonitor(SafetyConfig())
+    coming_up = DriverStatus(t=0.0, connected=False, configured=False)
+    for k in range(10):
+        mon.decide(k * DT, None, None, coming_up)
+    connected = DriverStatus(t=0.0, connected=True, configured=False)
+    for k in range(10, 20):
+        mon.decide(k * DT, Twist(0.1, 0, 0), k * DT, connected)
+    for k in range(20, 30):
+        mon.perception_update(k * DT)
+        d = mon.decide(k * DT, Twist(0.1, 0, 0), k * DT, _ok_status())
+    assert not d.stop
+    assert not _records(caplog, logging.WARNING)
+    infos = [r.getMessage() for r in _records(caplog, logging.INFO)]
+    assert any("motors not configured" in m for m in infos) and any("no estimate yet" in m for m in infos)
+    assert infos[-1] == "safety: resuming"
+    assert len(infos) <= 6  # each condition once, not every tick
+
+
+def test_real_faults_warn_once_and_rate_limited(caplog):
+    import logging
+
+    from drivers.base import DriverStatus
+
+    caplog.set_level(logging.DEBUG, logger="rpfd.control.safety")
+    mon = SafetyMonitor(SafetyConfig(perception_timeout_s=0.25))
+    t = 0.0
+    for _ in range(10):
+        mon.perception_update(t)
+        mon.decide(t, Twist(0.1, 0, 0), t, _ok_status())
+        t += DT
+    # perception goes stale (after having been fresh): one WARNING, not one per tick as the age grows
+    for _ in range(30):
+        mon.decide(t, Twist(0.1, 0, 0), t, _ok_status())
+        t += DT
+    warns = [r.getMessage() for r in _records(caplog, logging.WARNING)]
+    assert len(warns) == 1 and "stale perception" in warns[0]
+    # flapping within WARN_INTERVAL_S: no more warnings (DEBUG only), then one that counts the repeats
+    from rpfd.control.safety import WARN_INTERVAL_S
+
+    t0 = t
+    while t < t0 + WARN_INTERVAL_S + 1.0:
+        mon.perception_update(t)
+        mon.decide(t, Twist(0.1, 0, 0), t, _ok_status())
+        t += DT
+        for _ in range(15):
+            mon.decide(t, Twist(0.1, 0, 0), t, _ok_status())
+            t += DT
+    warns = [r.getMessage() for r in _records(caplog, logging.WARNING)]
+    assert len(warns) == 2 and "more time(s)" in warns[1]
+    # a driver fault, an e-stop, a command timeout and the driver no longer configured are warnings at once
+    caplog.clear()
+    mon.perception_update(t)
+    mon.decide(t, Twist(0.1, 0, 0), t, DriverStatus(t=t, connected=True, configured=True, errors=["motor 2: fault"]))
+    mon.set_estop(True)
+    mon.decide(t + DT, Twist(0.1, 0, 0), t + DT, _ok_status())
+    mon.set_estop(False)
+    mon.decide(t + 2 * DT, Twist(0.1, 0, 0), t + 2 * DT - 1.0, _ok_status())
+    mon.decide(t + 3 * DT, Twist(0.1, 0, 0), t + 3 * DT, DriverStatus(t=t, connected=True, configured=False))
+    warns = " | ".join(r.getMessage() for r in _records(caplog, logging.WARNING))
+    for what in ("driver error: motor 2: fault", "software e-stop", "command timeout", "motors not configured"):
+        assert what in warns

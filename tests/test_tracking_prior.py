@@ -124,3 +124,16 @@ def test_window_keeps_close_views_when_the_person_walks_away():
     sel = win.select(cfg.fit_frames)
     assert len(sel) == 8 and sel[-1] is far[-1]
     assert sum(any(o is c for c in close) for o in sel) == 3  # the close views all survive
+
+
+def test_combined_fits_weigh_by_inverse_variance():
+    from rpfd.tracking.prior import combine_fits
+
+    a = PersonPrior(stature=1.60, heights=np.array([1.31, 0.85, 0.46, 0.06]), width=0.50, stature_std=0.02,
+                    height_std=np.full(4, 0.02), width_std=0.02, fitted=True, n_frames=10)
+    b = PersonPrior(stature=1.80, heights=np.array([1.47, 0.95, 0.51, 0.07]), width=0.60, stature_std=0.04,
+                    height_std=np.full(4, 0.04), width_std=0.04, fitted=True, n_frames=20)
+    c = combine_fits([a, b])
+    assert c.stature == pytest.approx((1.60 / 0.02**2 + 1.80 / 0.04**2) / (1 / 0.02**2 + 1 / 0.04**2))
+    assert c.stature_std == 0.02 and c.fitted and c.n_frames == 20
+    assert combine_fits([a]) is a

@@ -10,6 +10,7 @@ BENCHES = {
     "perception": "rpfd.bench.perception",
     "pipeline": "rpfd.bench.pipeline",
     "command": "rpfd.bench.command",
+    "identification": "rpfd.ident.bench",
 }
 
 

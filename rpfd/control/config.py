@@ -24,6 +24,9 @@ class ControllerConfig(Section):
     back_off: bool = Field(False, description="closer than min_distance_m: back away (true) or only stop "
                            "(false; safer for a base without rear sensing)")
     max_reverse_mps: float = Field(0.5, gt=0, description="backing-off speed limit, m/s")
+    settle_reverse_mps: float = Field(0.0, ge=0, description="without back_off: the person standing and the "
+                                      "robot closer than follow_distance_m (beyond the dead band), reverse at "
+                                      "most this fast back to it, m/s (0 = never reverse; needs rear clearance)")
     max_range_m: float = Field(4.5, gt=0, description="person farther than this: stop (the estimate is "
                                "unreliable that far); resume below max_range_m - range_hysteresis_m")
     range_hysteresis_m: float = Field(0.3, ge=0, validate_default=True, description="hysteresis of the maximum-range stop, m")

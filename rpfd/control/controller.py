@@ -28,6 +28,32 @@ same way by ``standing_speed_mps``, and ``g`` fading from 1 (on bearing) to 0
 at ``bearing_gate_deg`` (turn in place first; the public code only moves forward
 under 45 deg).
 
+**Dead band hysteresis.** The distance band b holds while the robot is settled. An error that
+reaches 2b (where both bands agree: no jump), or stays beyond b for 0.3 s (a real error, not
+a noisy frame), engages the narrow band ``distance_settle_m``: the error is closed to within
+it, then b applies again. So the robot settles at d_f, not at d_f + b.
+
+**Braking for a stopping person.** The person's stop point if they braked now at
+``person_decel_mps2`` (a_p), from the state of the last estimate (its own position, not the
+extrapolated one: a person who began braking after the frame stops no nearer)::
+
+    p_stop = p + v_p |v_p| / (2 a_p)
+
+The robot's speed toward p_stop is limited so that, braking at ``approach_decel_mps2`` (a)
+after its reaction time tau, it stops at d_f from p_stop::
+
+    v tau + v^2 / (2 a) <= |p_stop| - d_f,    tau = max(0, a + a_0)^2 / (2 j a) + 0.06 s
+
+(a_0 = the robot's acceleration now: the jerk-limited swing to -a is its dead time; 0.06 s
+for tracking and the wheels' speed loop). While the limit binds, or the robot's speed is
+within 0.1 m/s of it, the tracker follows it closely (time constant 0.05 s, still jerk- and
+acceleration-limited) with the limit's own deceleration fed forward; on a holonomic base only
+along the braking direction. Walking at a steady speed V this keeps a gap of about
+V (tau + estimate age) + V^2 (1/(2a) - 1/(2 a_p)) beyond d_f; a person who stops no harder
+than a_p does not bring the robot inside d_f. Without ``back_off`` the robot never reverses,
+unless ``settle_reverse_mps`` > 0: then, the person standing, a residual overshoot (estimate
+noise) is backed out at most that fast.
+
 **Holonomic base** (Dingo-O): with the person wanted at ``p* = d_f (cos beta, sin beta)``
 and ``e = p - p*`` split along the line of sight (radial r, tangential t)::
 
@@ -100,11 +126,11 @@ class ControllerInfo:
     target_age_s: float | None = None
 
 
-import os
-_EXP = dict(a=float(os.environ.get("EXP_ALPHA", 0)), t=float(os.environ.get("EXP_TAU", 0.05)), w=float(os.environ.get("EXP_WHEEL", 0.05)), acc=float(os.environ.get("EXP_ACC", 1)), rt=float(os.environ.get("EXP_RT", 0.05)), m=float(os.environ.get("EXP_M", 0)))
-_EXP_ALPHA, _EXP_WHEEL, _EXP_ACC = _EXP["a"], _EXP["w"], _EXP["acc"]
-_BRAKE_TAU_S = _EXP["t"]
-_BRAKE_MARGIN_MPS = float(os.environ.get("EXP_BM", 0.05))  # within this of the braking envelope, track it closely  # tracking time constant while the braking profile limits the speed, s
+_BRAKE_TAU_S = 0.05  # tracking time constant while braking (the envelope's deceleration is fed forward), s
+_BRAKE_LAG_S = 0.06  # counted in the braking distance besides the jerk-limited onset: tracking lag and the
+#                      wheels' own speed loop, s
+_ENGAGE_S = 0.3  # a distance error beyond the dead band this long is real (noise flickers): close it, s
+_BRAKE_MARGIN_MPS = 0.1  # the robot's speed within this of the braking envelope: track it closely, m/s
 
 
 class _JerkLimited:
@@ -124,6 +150,9 @@ class _JerkLimited:
             return self.v.copy()
         dv = v_des - self.v
         n = float(np.linalg.norm(dv))
+        if n <= 1e-9 and float(np.linalg.norm(self.a)) <= j_max * dt:  # landed (within rounding): exactly
+            self.v, self.a = np.array(v_des, dtype=float), np.zeros_like(self.a)
+            return self.v.copy()
         # |a| <= sqrt(2 j |dv|) (less one jerk step: the acceleration is cut at the step's end, not its start):
         # the acceleration can fade to zero, within the jerk limit, by the set point; |a| >= a_floor near it, so
         # the set point is reached in finite time instead of exponentially
@@ -169,6 +198,7 @@ class FollowController:
         self._search_started: float | None = None
         self._lost = True
         self._engaged = {"r": False, "t": False}  # distance-band hysteresis, radial and tangential
+        self._beyond_since: dict[str, float | None] = {"r": None, "t": None}  # error beyond the band since
         self._braking: np.ndarray | None = None  # braking profile's acceleration while it limits the speed
         self._brake_dir: np.ndarray | None = None  # holonomic: toward the person's stop point
         self.info = ControllerInfo()
@@ -210,8 +240,7 @@ class FollowController:
         the state of the last estimate: ``p_stop = p + v |v| / (2 a_p)`` (the estimate's own position, not the
         extrapolated one: a person who started braking after the frame stops no nearer than this)."""
         v = _soft_band_vec(self._v_odom, self.cfg.standing_speed_mps)
-        age = 0.0 if self._last_now is None or self._est_t is None else min(max(self._last_now - self._est_t, 0.0), self.cfg.prediction_horizon_s)
-        p = self._p_odom + _EXP_ALPHA * age * v + v * (float(np.linalg.norm(v)) / (2.0 * self.cfg.person_decel_mps2))
+        p = self._p_odom + v * (float(np.linalg.norm(v)) / (2.0 * self.cfg.person_decel_mps2))
         return np.array(pose.to_base(float(p[0]), float(p[1])))
 
     def _brake_limit(self, gap: float, accel: float, recede: float) -> tuple[float, float]:
@@ -219,7 +248,8 @@ class FollowController:
         ``approach_decel_mps2`` after its reaction time, stops ``gap`` m on (0 for gap <= 0), and the
         acceleration of that profile as the robot rides it (for the tracker's feed-forward)::
 
-            v tau + v^2 / (2 a) <= gap  =>  v_lim = -a tau + sqrt((a tau)^2 + 2 a gap),   dv_lim/dt = -a v_lim / (v_lim + a tau)
+            v tau + v^2 / (2 a) <= gap  =>  v_lim = -a tau + sqrt((a tau)^2 + 2 a gap),
+            dv_lim/dt = (dv_lim/dgap) (dgap/dt) = a (recede - v_lim) / (v_lim + a tau)   (capped at 0)
 
         ``accel`` = the robot's current acceleration toward the stop point (it must be undone first),
         ``recede`` = how fast the stop point moves away (the person's speed along the line to it, as if they
@@ -233,24 +263,35 @@ class FollowController:
         return v, min(0.0, a * (recede - v) / (v + a * tau))
 
     def _brake_reaction_s(self, accel: float) -> float:
-        # the jerk-limited onset of the deceleration (from the current acceleration to -a: its equivalent dead
-        # time), the braking tracker's time constant, and as much again for the wheels' own speed loop
+        """Equivalent dead time before the robot decelerates at ``approach_decel_mps2``: the jerk-limited swing
+        of the acceleration from ``accel`` to -a (a ramp from a0 to -a at jerk j loses (a + a0)^2 / (2 j) of
+        speed against a step, i.e. (a + a0)^2 / (2 j a) of time), plus tracking and wheel lag."""
         c = self.cfg
-        j = c.max_linear_jerk_mps3
         a = c.approach_decel_mps2
-        return max(0.0, a + accel * _EXP_ACC) ** 2 / (2.0 * j * a) + _EXP["rt"] + _EXP_WHEEL
+        return max(0.0, a + accel) ** 2 / (2.0 * c.max_linear_jerk_mps3 * a) + _BRAKE_LAG_S
+
+    def _settle_reverse(self, vp_banded: np.ndarray) -> float:
+        """Reverse speed allowed without back_off: ``settle_reverse_mps`` while the person stands, else 0."""
+        return self.cfg.settle_reverse_mps if not np.any(vp_banded) else 0.0
 
     def _band(self, key: str, e: float) -> float:
-        """Distance dead band with hysteresis: at rest errors within ``distance_deadband_m`` are ignored
-        (soft band, continuous); once an error beyond it is being closed, it is closed to within
-        ``distance_settle_m`` (then the wide band applies again)."""
+        """Distance dead band with hysteresis. Not engaged, errors within b = ``distance_deadband_m`` are
+        ignored (soft band, continuous). Engaged once the error reaches 2 b (where both bands agree: no jump)
+        or has stayed beyond b for ``_ENGAGE_S`` (a real error, not a noisy frame); engaged, the error is
+        closed to within ``distance_settle_m``, then the wide band applies again."""
         c = self.cfg
+        b = c.distance_deadband_m
+        now = self._last_now if self._last_now is not None else 0.0
+        if abs(e) <= b:
+            self._beyond_since[key] = None
+        elif self._beyond_since[key] is None:
+            self._beyond_since[key] = now
         if self._engaged[key]:
             if abs(e) <= c.distance_settle_m:
                 self._engaged[key] = False
-        elif abs(e) > c.distance_deadband_m:
+        elif abs(e) >= 2.0 * b or (self._beyond_since[key] is not None and now - self._beyond_since[key] >= _ENGAGE_S):
             self._engaged[key] = True
-        return _soft_band(e, c.distance_settle_m if self._engaged[key] else c.distance_deadband_m)
+        return _soft_band(e, c.distance_settle_m if self._engaged[key] else b)
 
     # ---- control laws --------------------------------------------------------------------------
     def _approach_limit(self, d: float) -> float:
@@ -282,7 +323,7 @@ class FollowController:
         ds = float(np.hypot(p_stop[0], p_stop[1]))
         cs = float(p_stop[0]) / ds if ds > 1e-6 else 1.0
         if cs > 1e-3:
-            v_brake, a_brake = self._brake_limit(ds - c.follow_distance_m - _EXP["m"], float(self._lin.a[0]) * cs,
+            v_brake, a_brake = self._brake_limit(ds - c.follow_distance_m, float(self._lin.a[0]) * cs,
                                                  float(vp @ p_stop) / ds)
             v_brake /= cs
             if v_brake < max(v, v_now + _BRAKE_MARGIN_MPS):  # the envelope binds, or the robot is already near it
@@ -300,7 +341,7 @@ class FollowController:
             if cos_th > 1e-3:
                 v = min(v, self._approach_limit(d) / cos_th)
             if not c.back_off:
-                v = max(v, 0.0)
+                v = max(v, -self._settle_reverse(vp))
         v = max(v, -c.max_reverse_mps)
         return np.array([v, 0.0]), w, mode
 
@@ -323,7 +364,7 @@ class FollowController:
         ds = float(np.hypot(p_stop[0], p_stop[1]))
         if ds > 1e-6:
             u_s = p_stop / ds
-            v_brake, a_brake = self._brake_limit(ds - c.follow_distance_m - _EXP["m"], float(self._lin.a @ u_s),
+            v_brake, a_brake = self._brake_limit(ds - c.follow_distance_m, float(self._lin.a @ u_s),
                                                  float(vp @ u_s))
             excess = float(v @ u_s) - v_brake
             if excess > 0.0 or float(self._lin.v @ u_s) + _BRAKE_MARGIN_MPS > v_brake:
@@ -340,7 +381,7 @@ class FollowController:
         else:
             v_app = min(v_app, self._approach_limit(d))
             if not c.back_off:
-                v_app = max(v_app, 0.0)
+                v_app = max(v_app, -self._settle_reverse(vp))
         v_app = max(v_app, -c.max_reverse_mps)
         return v_rest + v_app * u_r, w, mode
 
@@ -409,6 +450,7 @@ class FollowController:
         else:
             self._lost = True
             self._engaged = {"r": False, "t": False}
+            self._beyond_since = {"r": None, "t": None}
             v_des, w_des, mode = np.zeros(2), 0.0, "lost"
             a_lin = c.lost_decel_mps2
             moving = float(np.linalg.norm(self._lin.v)) > 0.01 or abs(float(self._ang.v[0])) > 0.01

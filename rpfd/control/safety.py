@@ -18,12 +18,21 @@ Otherwise the command is clamped (a command above the limits is never sent)::
 
 Stops are exempt from the acceleration clamp (zero goes out at once); after a stop the
 next commands ramp up from zero.
+
+Logging: a stop reason that appears is logged once (reasons are compared with their decimals
+masked, so a growing age is not a new reason). The expected start-up conditions go at INFO:
+no estimate yet, no command yet, motors not (yet) configured or driver not (yet) connected
+before the driver was ever ready, and a requested shutdown. Real faults go at WARNING: driver
+errors, e-stops, stale perception after estimates had arrived, a command timeout, a driver
+that stopped being ready, a non-finite command; each reason at most once per
+``WARN_INTERVAL_S`` (repeats within it at DEBUG, counted in the next warning). Resuming is INFO.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import re
 from dataclasses import dataclass, field
 
 from rpfd.control.config import SafetyConfig
@@ -32,6 +41,13 @@ from rpfd.types import Twist
 log = logging.getLogger(__name__)
 
 _MAX_DT = 0.1
+WARN_INTERVAL_S = 5.0  # the same fault is warned about at most this often (clock seconds)
+_AGE = re.compile(r"\d+\.\d+")  # ages and times in a reason ("last estimate 0.312 s old")
+
+
+def _reason_key(reason: str) -> str:
+    """A stop reason with its decimals masked: ``last estimate 0.312 s old`` stays one reason as it ages."""
+    return _AGE.sub("#", reason)
 
 
 @dataclass
@@ -56,6 +72,11 @@ class SafetyMonitor:
         self._last_t: float | None = None
         self.last_decision: SafetyDecision | None = None
         self.counters: dict[str, int] = {}
+        self._active: set[str] = set()  # masked reasons of the last decision
+        self._driver_ready_once = False  # the driver has been connected and configured at least once
+        self._command_once = False  # a controller command has arrived at least once
+        self._warned: dict[str, float] = {}  # masked reason -> clock time of its last WARNING
+        self._suppressed: dict[str, int] = {}  # masked reason -> repeats not warned about since
 
     # ---- inputs ------------------------------------------------------------------------------
     def perception_update(self, t: float) -> None:
@@ -133,9 +154,44 @@ class SafetyMonitor:
         wz = max(-c.max_angular_rads, min(c.max_angular_rads, wz))
         return Twist(vx, vy, wz), clamped
 
+    def _startup(self, reason: str) -> bool:
+        """An expected condition while the daemon comes up (INFO), not a fault (WARNING)."""
+        if reason == "shutdown" or reason == "stale perception: no estimate yet":
+            return True
+        if reason == "command timeout: no command":
+            return not self._command_once
+        if reason in ("motors not configured", "driver error: not connected"):
+            return not self._driver_ready_once
+        return False
+
+    def _log_changes(self, now: float, d: SafetyDecision) -> None:
+        keys = {_reason_key(r): r for r in d.reasons}
+        for k, r in keys.items():
+            if k in self._active:
+                continue
+            if self._startup(r):
+                log.info("safety: stopped: %s", r)
+                continue
+            last = self._warned.get(k)
+            if last is not None and 0.0 <= now - last < WARN_INTERVAL_S:
+                self._suppressed[k] = self._suppressed.get(k, 0) + 1
+                log.debug("safety: stop: %s (repeat, not warned)", r)
+                continue
+            n = self._suppressed.pop(k, 0)
+            log.warning("safety: stop: %s%s", r, f" (and {n} more time(s) in the last {now - last:.0f} s)"
+                        if n and last is not None else "")
+            self._warned[k] = now
+        if self._active and not keys:
+            log.info("safety: resuming")
+        self._active = set(keys)
+
     def decide(self, now: float, command: Twist | None, command_t: float | None, status) -> SafetyDecision:
         """The command to send at ``now`` given the controller's command (made at ``command_t``)."""
         reasons = self._stop_reasons(now, command, command_t, status)
+        if status is not None and status.connected and status.configured:
+            self._driver_ready_once = True
+        if command is not None and command_t is not None:
+            self._command_once = True
         if reasons:
             d = SafetyDecision(Twist(), True, reasons)
             for r in reasons:
@@ -145,11 +201,7 @@ class SafetyMonitor:
             t, clamped = self._clamp(command, now)
             d = SafetyDecision(t, False, [], clamped)
         self._last, self._last_t = d.twist, now
-        if self.last_decision is None or self.last_decision.reasons != d.reasons:
-            if d.stop:
-                log.warning("safety: stop: %s", "; ".join(d.reasons))
-            elif self.last_decision is not None and self.last_decision.stop:
-                log.info("safety: resuming")
+        self._log_changes(now, d)
         self.last_decision = d
         return d
 
@@ -175,6 +227,7 @@ class SafetyMonitor:
             d = SafetyDecision(Twist(), True, [f"driver error: command failed: {e}"])
             self._last = Twist()
             self.last_decision = d
+            self._active = {_reason_key(r) for r in d.reasons}
             self.counters["driver error"] = self.counters.get("driver error", 0) + 1
             log.error("safety: driver.command() failed, wheels stopped: %s", e)
         return d

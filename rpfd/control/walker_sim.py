@@ -16,7 +16,8 @@ Scenarios (the person starts ``follow_distance_m`` ahead of the robot, facing aw
 Metrics: RMS distance error (all samples with the person seen), overshoot (how much
 closer than the follow distance the robot got before the person first walked toward
 it), settled error (mean distance over the last second minus the follow distance,
-signed: < 0 = closer; the person has been standing for seconds by then), RMS and peak jerk of the sent linear and angular velocities, minimum
+signed: < 0 = closer; the person has been standing for seconds by then), RMS and peak
+jerk of the sent linear and angular velocities, minimum
 distance reached, peak speed and acceleration sent.
 """
 

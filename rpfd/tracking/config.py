@@ -49,9 +49,11 @@ class JointsConfig(Section):
     bottom_sigma_px: float = Field(3.0, ge=0.1, le=100.0, description="pixel noise std of the box bottom edge, constant part, px")
     box_sigma_rel: float = Field(0.025, ge=0.0, le=0.5, description="box top/bottom edge noise std per px of box height")
     bottom_toward_camera_m: float = Field(
-        0.10, ge=0.0, le=1.0,
-        description="the box bottom is the nearest sole point, this far nearer the camera than the person location "
-                    "(toes, and in a stride the leading or trailing foot: 0.17..0.48 m for a 1.6 m walker), m")
+        0.0, ge=0.0, le=1.0,
+        description="the box bottom is the nearest sole point, this far nearer the camera than the person location, m. "
+                    "Physically 0.1..0.45 m (toes; in a stride the leading or trailing foot), but with a 0.19 m camera "
+                    "the simulated sequences are best with 0 (the spread goes into bottom_sigma_horizontal_m); "
+                    "with a chest-height camera 0.1 is better (chest-close ALE 0.031 m instead of 0.059 m)")
     bottom_sigma_horizontal_m: float = Field(0.12, ge=0.0, le=1.0, description="horizontal std of that sole point, m")
     bottom_offset_px: float = Field(
         0.0, ge=-20.0, le=20.0, description="the detector's box bottom lies this far below the sole's pixel, px")
@@ -102,6 +104,10 @@ class PriorConfig(Section):
     loss_scale: float = Field(2.0, gt=0.0, le=100.0, description="residual (in noise std) where the robust loss bends")
     max_nfev: int = Field(60, ge=5, le=10000, description="maximum function evaluations of one fit")
     max_fits_per_frame: int = Field(1, ge=1, le=100, description="prior fits run per frame at most (others wait): bounds latency")
+    fit_interval_frames: int = Field(
+        4, ge=1, le=1000,
+        description="frames between two fits, all people together (a fit costs a few ms): with many people the "
+                    "fits queue, first fits first, instead of landing on most frames")
     recenter: bool = Field(
         True, description="after a refit scale the track's range by the change of the model's scale (and widen its std)")
     average_fits: bool = Field(

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import bisect
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -60,7 +60,6 @@ class PersonPrior:
     width_std: float
     fitted: bool = False
     n_frames: int = 0
-    history: list = field(default_factory=list, repr=False)
 
     @staticmethod
     def default(cfg: PriorConfig) -> "PersonPrior":

@@ -57,7 +57,6 @@ class SequenceScore:
     total: BandScore = field(default_factory=BandScore)
     id_switches: int = 0
     max_tracks: int = 0
-    duplicate_frames: int = 0  # frames where two confirmed tracks sat on the target's detection area
 
 
 def score_sequence(seq, method: str, cfg: TrackerConfig | None = None, bands=BANDS) -> SequenceScore:

@@ -39,7 +39,7 @@ def person_points(x: float, y: float, stature: float = 1.75) -> dict[int, np.nda
 def render_person(
     camera: CameraModel, x: float, y: float, stature: float = 1.75, width: float = 0.5,
     rng: np.random.Generator | None = None, kp_sigma: float = 0.0, box_sigma: float = 0.0,
-    drop: tuple[str, ...] = (), conf: float = 0.9, margin: float = 2.0, foot_toward: float = 0.10, box_margin_px: float = 0.0,
+    drop: tuple[str, ...] = (), conf: float = 0.9, margin: float = 2.0, foot_toward: float = 0.0, box_margin_px: float = 0.0,
 ) -> Detection | None:
     """One detection of a person at base_link (x, y); ``None`` if nothing of them is in the image.
 

@@ -242,6 +242,7 @@ class VisibleJointTracker(TrackerBase):
         self.assoc_gate = GateTable(c.association.gate_prob)
         self.default_prior = PersonPrior.default(c.prior)
         self._toward8 = np.concatenate([self.noise.toward, [0.0, 0.0]])
+        self._frames_since_fit = 0
         self.last_obs: list[JointObservation | None] = []
 
     # -- the frame ----------------------------------------------------------
@@ -638,6 +639,9 @@ class VisibleJointTracker(TrackerBase):
     # -- prior refits -----------------------------------------------------------
     def _refit_priors(self, pose: Pose2D) -> None:
         pc = self.cfg.prior
+        self._frames_since_fit += 1
+        if self._frames_since_fit < pc.fit_interval_frames:
+            return
         due = []
         for tr in self.tracks:
             # Tentative tracks (often false positives) wait: fits cost milliseconds.
@@ -649,6 +653,7 @@ class VisibleJointTracker(TrackerBase):
         due.sort(key=lambda d: d[:3])
         for *_, tr in due[: pc.max_fits_per_frame]:
             self._refit(tr, pose)
+            self._frames_since_fit = 0
 
     def _refit(self, tr: TrackState, pose: Pose2D) -> None:
         pc = self.cfg.prior
