@@ -28,16 +28,17 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #     border_margin_px: 3.0  # keypoints / box edges closer than this to the image border are rejected (cut by the border)
 #     pair_max_dv_frac: 0.25  # a left/right pair whose v differ by more than this fraction of the box height keeps the side with higher confidence only (one side is a mis-detection)
 #     sigma_px: [3.0, 3.0, 3.0, 3.0]  # pixel noise std of neck, hip, knee, ankle keypoints, constant part, px
-#     sigma_rel: 0.012  # keypoint pixel noise std per px of box height (detector error scales with size)
+#     sigma_rel: 0.012  # shoulder keypoint pixel noise std per px of box height (detector error scales with size)
+#     sigma_rel_factor: [1.0, 1.35, 1.1, 1.13]  # sigma_rel of neck, hip, knee, ankle relative to the shoulders': COCO's per-keypoint annotation spreads (OKS sigmas .079 / .107 / .087 / .089): hips are hardest to place
 #     sigma_height_m: [0.03, 0.03, 0.04, 0.05]  # std of the joint's height about its prior (posture, sway; ankle: up to 10 cm swing), m
 #     sigma_horizontal_m: [0.06, 0.05, 0.06, 0.08]  # std of the joint's horizontal offset from the person location (lean, stride), m
 #     single_side_extra_m: 0.12  # extra lateral std when u comes from one side of a pair only and the box is cut, m
 #     use_box_bottom: true  # use the box bottom edge as a sole-on-ground cue (Hoiem 2008)
 #     bottom_sigma_px: 3.0  # pixel noise std of the box bottom edge, constant part, px
 #     box_sigma_rel: 0.025  # box top/bottom edge noise std per px of box height
-#     bottom_toward_camera_m: 0.1  # the box bottom is the nearest sole point, this far nearer the camera than the person location (toes, and in a stride the leading or trailing foot: 0.17..0.48 m for a 1.6 m walker), m
+#     bottom_toward_camera_m: 0.0  # the box bottom is the nearest sole point, this far nearer the camera than the person location, m. Physically 0.1..0.45 m (toes; in a stride the leading or trailing foot), but with a 0.19 m camera the simulated sequences are best with 0 (the spread goes into bottom_sigma_horizontal_m); with a chest-height camera 0.1 is better (chest-close ALE 0.031 m instead of 0.059 m)
 #     bottom_sigma_horizontal_m: 0.12  # horizontal std of that sole point, m
-#     bottom_offset_px: 1.0  # the detector's box bottom lies this far below the sole's pixel, px
+#     bottom_offset_px: 0.0  # the detector's box bottom lies this far below the sole's pixel, px
 #     bottom_sigma_height_m: 0.03  # height std of the lowest sole point, m
 #     bottom_max_below_ankle_frac: 0.2  # the box bottom is a ground cue only when it lies within this fraction of the box height below the lowest confident ankle (otherwise legs are occluded or the box is wrong)
 #     use_box_top: true  # use the box top edge (head top, at stature) when the border does not cut it
@@ -64,7 +65,9 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #     loss_scale: 2.0  # residual (in noise std) where the robust loss bends
 #     max_nfev: 60  # maximum function evaluations of one fit
 #     max_fits_per_frame: 1  # prior fits run per frame at most (others wait): bounds latency
-#     recenter: true  # after a refit move the track to the fit's current-frame location
+#     fit_interval_frames: 4  # frames between two fits, all people together (a fit costs a few ms): with many people the fits queue, first fits first, instead of landing on most frames
+#     recenter: true  # after a refit scale the track's range by the change of the model's scale (and widen its std)
+#     average_fits: true  # the person's model is the inverse-variance mean of all their fits, not the latest alone
 #   ukf:  # UKF per person (paper III-C)
 #     accel_std: 1.0  # white-acceleration std of the constant-velocity model, m/s^2
 #     max_speed: 3.0  # person speeds above this are clamped, m/s
@@ -105,6 +108,7 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #   detector: movenet  # detector backend by name: built-in movenet | onnx-topdown, or a plug-in registered under the entry point group rpfd.detectors
 #   models_dir: null  # model cache; None = $RPFD_MODELS_DIR, else $XDG_CACHE_HOME/rpfd/models (~/.cache/rpfd/models)
 #   threads: 2  # ONNX Runtime intra-op threads (one per core is best)
+#   spin_threads: false  # let ONNX Runtime's threads busy-wait between ops: a little faster on an idle CPU, much slower (and CPU-hungry) when tracking/control/logging share the cores
 #   min_keypoint_score: 0.2  # joints below this confidence come out as [0, 0, 0] (not seen)
 #   border_margin_px: 4.0  # joints placed outside the image, in the square padding or within this many px of the border come out as [0, 0, 0]: the model guesses there, it does not see
 #   movenet:  # movenet backend
@@ -154,7 +158,7 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #     short_term: 32  # short-term memory: newest samples kept per class (FIFO)
 #     long_term: 256  # long-term memory per class: samples evicted from the short-term memory kept by reservoir sampling (a uniform sample of the whole history)
 #     initial_samples: 5  # target samples to collect in state 'training' before the classifier is trusted
-#     learn_min_confidence: 0.5  # learn from a frame only when the target confidence is at least this
+#     learn_min_confidence: 0.6  # learn from a frame only when the target confidence is at least this
 #     max_overlap: 0.0  # never learn from a frame where the target's box overlaps another person's box by more than this fraction of the smaller box (0 = any overlap blocks learning)
 #     max_dim: 128  # appearance vectors longer than this are reduced to this many values by a fixed seeded random projection (Johnson-Lindenstrauss), so a frame costs O(max_dim^2) whatever the embedding
 #     refresh_every: 200  # rank-k updates between two exact re-solves of the ridge system (numerical hygiene)
@@ -162,12 +166,13 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #   reid:  # States and hysteresis: when the target is considered lost and when a candidate is accepted.
 #     lost_below: 0.35  # tracking -> re-identifying when the smoothed target confidence falls below this
 #     accept_above: 0.6  # a re-identification candidate counts a frame when its confidence is above this
-#     gated_accept_above: 0.6  # inside the motion gate of the lost target (and within max_predict_s of losing it) a candidate counts a frame already above this (a tracker that fragments the target's track; appearance must still not contradict)
 #     accept_frames: 5  # a candidate is accepted after this many consecutive frames above accept_above
 #     accept_frames_gated: 2  # as accept_frames, for a candidate that appears inside the motion gate of the lost target's predicted position (motion and appearance agree)
 #     strong_above: 0.7  # a candidate whose confidence stays above this is accepted after accept_frames_strong frames wherever it appears (a re-entry far from where the target left)
 #     accept_frames_strong: 3  # see strong_above
 #     inherit_s: 0.5  # a new track appearing within gate_m of where a re-identification candidate's track ended, at most this long before, continues that candidate's count of frames (a tracker fragmenting a person's track does not restart the evidence), s
+#     image_gate_s: 0.5  # image gate: for this long after the last sighting (robot yaw unchanged), a track whose box centre is near the last box counts as inside the motion gate (0 = ground gate only), s
+#     image_gate_frac: 1.0  # image gate radius, as a fraction of max(box width, box height / 2) of the last sighting
 #     gate_m: 0.8  # motion gate: base radius around the target's predicted position, m
 #     gate_growth_mps: 0.6  # the motion gate grows by this much per second since the target was last seen, m/s
 #     max_predict_s: 3.0  # the lost target's position is extrapolated (constant velocity) for at most this long, s
@@ -183,6 +188,7 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #   min_distance_m: 1.0  # never drive closer than this, m: forward motion is limited so that the robot can brake before it
 #   back_off: false  # closer than min_distance_m: back away (true) or only stop (false; safer for a base without rear sensing)
 #   max_reverse_mps: 0.5  # backing-off speed limit, m/s
+#   settle_reverse_mps: 0.0  # without back_off: the person standing and the robot closer than follow_distance_m (beyond the dead band), reverse at most this fast back to it, m/s (0 = never reverse; needs rear clearance)
 #   max_range_m: 4.5  # person farther than this: stop (the estimate is unreliable that far); resume below max_range_m - range_hysteresis_m
 #   range_hysteresis_m: 0.3  # hysteresis of the maximum-range stop, m
 #   bearing_gate_deg: 45.0  # differential base: forward speed fades to zero as the bearing error reaches this, deg (turn in place first)
@@ -191,9 +197,12 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #   k_bearing: 2.5  # bearing gain, (rad/s) per rad of bearing error
 #   velocity_feedforward: 0.8  # fraction of the person's velocity fed forward (0 = pure feedback)
 #   distance_deadband_m: 0.1  # distance errors within this are ignored, m, full beyond twice it (continuous): no hunting around d_f
+#   distance_settle_m: 0.02  # once the robot moves to close a distance error beyond distance_deadband_m, it closes it to within this before it holds still again (hysteresis), m: it settles at d_f, not at d_f + deadband
 #   standing_speed_mps: 0.15  # person speeds below this count as standing, fed forward in full beyond twice it (continuous): estimate noise does not make the robot dither
 #   max_linear_mps: 1.3  # linear speed limit |v|, m/s (Dingo 1.3)
 #   max_linear_accel_mps2: 1.0  # linear acceleration limit, m/s^2 (Dingo 1.0)
+#   person_decel_mps2: 1.0  # hardest deceleration assumed of the person when they stop, m/s^2: the robot keeps able to stop at follow_distance_m from where the person would come to rest (harder = larger gap while walking, a harder stop than assumed overshoots the follow distance)
+#   approach_decel_mps2: 0.9  # deceleration the robot plans that stop with, m/s^2 (<= max_linear_accel_mps2; the margin below it absorbs tracking lag)
 #   max_angular_rads: 4.0  # angular speed limit |w|, rad/s (Dingo 4.0)
 #   max_angular_accel_rads2: 2.0  # angular acceleration limit, rad/s^2 (Dingo 2.0)
 #   max_linear_jerk_mps3: 4.0  # linear jerk limit, m/s^3 (smoothness)
