@@ -27,9 +27,9 @@ from rpfd.geometry import CameraModel
 from rpfd.tracking.association import iou, mahalanobis_costs
 from rpfd.tracking.config import TrackerConfig
 from rpfd.tracking.frames import base_to_odom_xy, odom_to_base_xy, pose_or_identity
-from rpfd.tracking.joints import ANKLE, NECK, JointObservation, extract
+from rpfd.tracking.joints import ANKLE, NECK, JointObservation, extract_all
 from rpfd.tracking.tracker import TrackerBase, TrackState, _frame_image_size
-from rpfd.tracking.ukf import GateTable, GatedUKF
+from rpfd.tracking.ukf import GateTable, GatedUKF, batch_sigma_points, make_spd
 from rpfd.types import FrameObservations, Pose2D, Track
 
 
@@ -73,30 +73,56 @@ class SingleJointTracker(TrackerBase):
         u, v = self.proj.pixels(cam)
         return np.stack([u, v], axis=-1), cam
 
+    def _predict_all(self, dt: float, pose: Pose2D) -> tuple[np.ndarray, np.ndarray]:
+        """Predict every track, draw and project its sigma points; the neck (+ ankle) pixel mean / cov.
+
+        Batched over tracks for speed; the same as ``GatedUKF.predict_linear``, the
+        speed clamp, ``GatedUKF.sigma_points`` and the projection, track by track
+        (P is repaired only if its Cholesky factorisation fails, as ``make_spd`` does).
+        Returns the pixel means (T, 4) and covariances (T, 4, 4) of the unscented transform.
+        """
+        F, Q = self._FQ5(dt)
+        X = np.array([tr.ukf.x for tr in self.tracks]) @ F.T
+        P = F @ np.array([tr.ukf.P for tr in self.tracks]) @ F.T + Q
+        P = 0.5 * (P + P.transpose(0, 2, 1))
+        sp = np.hypot(X[:, -2], X[:, -1])
+        fast = sp > self.cfg.ukf.max_speed
+        if fast.any():
+            X[fast, -2:] *= (self.cfg.ukf.max_speed / sp[fast])[:, None]
+        sig = batch_sigma_points(X, P, self.points)
+        if sig is None:
+            for t in range(len(P)):
+                P[t] = make_spd(P[t])
+            sig = batch_sigma_points(X, P, self.points)
+        T, S = sig.shape[:2]
+        px, _ = self._project(sig.reshape(T * S, -1), pose)
+        px = px.reshape(T, S, 2, 2)
+        for t, tr in enumerate(self.tracks):
+            tr.ukf.x, tr.ukf.P = X[t], P[t]
+            tr.sigmas = sig[t]
+            tr.pred = {"px": px[t]}
+        Z = px.reshape(T, S, 4)
+        mean = np.einsum("s,tsc->tc", self.points.Wm, Z)
+        dZ = Z - mean[:, None, :]
+        cov = np.einsum("s,tsc,tsd->tcd", self.points.Wc, dZ, dZ)
+        return mean, cov
+
     def update(self, frame: FrameObservations) -> list[Track]:
         dt = self._dt(frame)
         pose = pose_or_identity(frame.odom)
         size = _frame_image_size(frame, self.camera)
-        obs: list[JointObservation | None] = []
-        for d in frame.detections:
-            o = extract(d, size, self.cfg.joints) if float(d.score) >= self.cfg.association.min_score else None
-            obs.append(o if o is not None and o.valid[NECK] else None)
-        F, Q = self._FQ5(dt)
-        for tr in self.tracks:
-            tr.ukf.predict_linear(F, Q)
-            self._clamp_speed(tr.ukf)
-            tr.sigmas = tr.ukf.sigma_points()
-            px, _ = self._project(tr.sigmas, pose)
-            tr.pred = {"px": px}
-        det_ids = [i for i, o in enumerate(obs) if o is not None]
-        T, D = len(self.tracks), len(det_ids)
+        amin = self.cfg.association.min_score
+        keep = [i for i, d in enumerate(frame.detections) if float(d.score) >= amin]
+        obs: list[JointObservation | None] = [None] * len(frame.detections)
+        for i, o in zip(keep, extract_all([frame.detections[i] for i in keep], size, self.cfg.joints)):
+            obs[i] = o if o.valid[NECK] else None
+        T = len(self.tracks)
         mean = np.zeros((T, 4))
         cov = np.zeros((T, 4, 4))
-        for t, tr in enumerate(self.tracks):
-            Z = tr.pred["px"].reshape(len(tr.sigmas), 4)
-            m = tr.ukf.Wm @ Z
-            dZ = Z - m
-            mean[t], cov[t] = m, (dZ.T * tr.ukf.Wc) @ dZ
+        if T:
+            mean, cov = self._predict_all(dt, pose)
+        det_ids = [i for i, o in enumerate(obs) if o is not None]
+        D = len(det_ids)
         z = np.zeros((D, 4))
         mask = np.zeros((D, 4), dtype=bool)
         for k, di in enumerate(det_ids):
