@@ -246,3 +246,53 @@ def test_evidence_survives_a_fragmented_track():
         ids.append(run(ident2, t, [person(tid, 3.0, y, looks("target"), index=0)]).track_id)
         t += 0.1
     assert ids == [None, None, None, 12]
+
+
+def _scripted(ident, looks, script):
+    """Make the model score the look-alike's vector by ``script`` (one value per call), everyone else as learnt."""
+    real = ident.model.confidence
+    la = ident.model.prepare(looks.base["lookalike"])
+
+    def conf(features):
+        out = real(features)
+        for i, f in enumerate(np.atleast_2d(np.asarray(features))):
+            if float(f @ la) > 0.97:
+                out[i] = script.pop(0)
+        return out
+
+    ident.model.confidence = conf
+
+
+@pytest.mark.parametrize("after, kept", [([0.61, 0.42, 0.48, 0.5, 0.5], False), ([0.7, 0.6, 0.55, 0.6, 0.6], True)])
+def test_fast_reidentification_is_provisional(after, kept):
+    """Two lucky looks inside the gate take a look-alike at once; its next looks must confirm it.
+
+    Accepted on 2 frames (accept_frames_gated), the track is confirmed when the mean appearance of
+    its first accept_frames (5) looks reaches accept_above: the look-alike of vtest (0.70, 0.65,
+    then 0.61, 0.42, 0.48) is dropped after 0.4 s instead of being followed at 0.4-0.5, above
+    lost_below, for as long as it stays. Nothing is learnt from it meanwhile, and the motion gate
+    goes back to the target's own last sighting.
+    """
+    looks = Looks()
+    ident = make_identifier(None, CAM)
+    est, t = start(ident, looks)
+    n_pos, t_seen = ident.model.n_pos, ident._anchor.t
+    run(ident, t, [])
+    t += 0.1
+    _scripted(ident, looks, [0.70, 0.65] + list(after))
+    ids = []
+    for k in range(2 + len(after)):
+        est = run(ident, t, [person(7, 3.0, 0.3, looks("lookalike"), index=0)])
+        t += 0.1
+        ids.append(est.track_id)
+        if k < 4:
+            assert ident.model.n_pos == n_pos  # no learning from a track on probation
+    if kept:
+        assert ids == [None] + [7] * (1 + len(after))
+        assert ident.state == IdentState.TRACKING and ident._probation is None
+    else:
+        # accepted on the 2nd look, dropped on its 5th (3 frames reported)
+        assert ids == [None, 7, 7, 7, None, None, None], ids
+        ev = [e for e in ident.events if e.kind == "lost"][-1]
+        assert ev.track_id == 7 and "not confirmed" in ev.detail
+        assert ident._anchor.t == pytest.approx(t_seen)

@@ -7,16 +7,20 @@ comes back at about frame 600 and walks the square until the end).
 
 Checked by eye (frames drawn as PNG with the reported box, and crops around it,
 looked at with the image viewer; see docs/identification.md), with the
-pipeline of 2026-12-13 01:40 UTC: the reported target is him (or the tracker's
-coasting track of him) on frames 176-178, 181-307, 333-341, 374-532, 597-635,
-697-720 and 735-791. On 354-363 (1.0 s) it is a look-alike, a bald, bearded
-man also in a black jacket and jeans who walks out of the same group. Nothing
-is reported on the other frames: 308-332 and 342-353 (he walks through a
-group), 533-596 (he leaves by the right edge at about 525 and comes back at
-about 595), 636-696 and 721-734 (he is seen, but his look does not score high
-enough to be accepted: HSV colour histograms of dark clothes against the grey
-square are weak evidence). The reference centres below are his positions on
-sampled frames, by eye. The camera of this view (a high camera looking down) is
+pipeline of 2026-12-13 02:05 UTC: the reported target is him (or the tracker's
+coasting track of him, whose box stays at his last detection) on frames
+176-307, 333-341, 367-472, 479-532, 597-635, 697-720 and 735-794. On 354-357
+(0.4 s) it is a look-alike, a bald, bearded man also in a black jacket and
+jeans who walks out of the same group the other way: taken on two frames
+inside the grown motion gate, dropped on 358 when his first five looks
+averaged below 0.6 (the identifier's probation; without it he was followed on
+354-371, 1.8 s). Nothing is reported on the other frames: 308-332, 342-353 and
+358-366 (he walks through a group; fragmented tracks), 473-478 (behind the
+sign pole among others), 533-596 (he leaves by the right edge at about 525
+and comes back at about 595), 636-696 and 721-734 (he is seen, but his look
+does not score high enough to be accepted: HSV colour histograms of dark
+clothes against the grey square are weak evidence). The reference centres
+below are his positions on sampled frames, by eye. The camera of this view (a high camera looking down) is
 described by an approximate profile: the tracker needs a ground plane.
 """
 
@@ -98,14 +102,15 @@ def score(ests):
 def test_follow_a_walker_in_vtest(observations):
     ests, ident = follow(observations, SELECT_PX)
     hits, report = score(ests)
-    # 32 of the 42 sampled frames at the time of checking (6 not reported in 636-696, 3 elsewhere,
-    # 356 and 362 on the look-alike). Upstream stages (detector, tracker) still move: bar at 70 %.
+    # 35 of the 42 sampled frames at the time of checking (5 not reported in 636-696, 362 not reported,
+    # 356 on the look-alike). Upstream stages (detector, tracker) still move: bar at 70 %.
     assert hits / len(REFERENCE) >= 0.7, report
     # He is lost at least three times (track ends, leaving the picture) and found again each time.
     assert sum(ev.kind in ("reid", "switch") for ev in ident.events) >= 3, list(ident.events)
-    # Reports on someone else: at most 2 of the sampled frames (356 and 362 at the time of checking).
+    # Reports on someone else: at most 1 of the sampled frames (356 at the time of checking; the sampled
+    # frames are 6 apart there, so a second one means about 0.6 s or more on the wrong person).
     wrong = [r for r in report if r[2] is not None and not r[3]]
-    assert len(wrong) <= 2, report
+    assert len(wrong) <= 1, report
 
 
 @pytest.mark.timeout(1800)

@@ -39,10 +39,22 @@ frame, the followed track looks like someone else (a < ``lost_below``) while a
 track inside the motion gate looks like the target by 2 ``switch_margin`` more,
 the tracker has swapped identities: the switch is immediate.
 
+Probation. The fast paths (gated, strong, swap) accept on fewer than
+``accept_frames`` looks; such a track is reported at once but stays on
+probation until it has shown ``accept_frames`` looks in all (those that took
+it included): if their mean appearance is below ``accept_above`` it is dropped
+(state ``lost``; it is no longer favoured by the gate) and the motion gate goes
+back to the target's own last sighting. Nothing is learnt from a track on
+probation. Without this, a look-alike that passes two frames near the lost
+target's position is followed for as long as it scores between ``lost_below``
+and ``accept_above`` - the hysteresis band meant for a confirmed target whose
+look swings.
+
 Learning happens only in ``training``/``tracking`` at confidence >=
-``learn_min_confidence``, from frames where the target was observed, has an
-appearance vector and its box overlaps no other person's box: the target's
-vector is a positive sample, every other confirmed track's vector a negative.
+``learn_min_confidence``, off probation, from frames where the target was
+observed, has an appearance vector and its box overlaps no other person's box:
+the target's vector is a positive sample, every other confirmed track's vector
+a negative.
 """
 
 from __future__ import annotations
@@ -162,8 +174,15 @@ class Identifier:
         self._streak: dict[int, int] = {}
         self._strong: dict[int, int] = {}  # consecutive frames above strong_above, per candidate
         self._cand_pos: dict[int, tuple[float, float]] = {}  # last odom position of each candidate
-        self._dead: list[tuple[float, float, float, int, int]] = []  # (t, x, y, streak, strong) of ended ones
+        self._looks: dict[int, list[float]] = {}  # appearance of each frame of a candidate's current streak
+        self._dead: list[tuple[float, float, float, int, int, list[float]]] = []  # (t, x, y, streak, strong,
+        # looks) of ended candidates
         self._switch_streak: dict[int, int] = {}
+        self._switch_looks: dict[int, list[float]] = {}
+        # Probation of a re-identified / switched-to track: its looks so far (None = confirmed), and the
+        # gate anchor from before it was taken, restored if it is not confirmed.
+        self._probation: list[float] | None = None
+        self._probation_anchor: _Anchor | None = None
         self._suspect: int | None = None
         self._pending_id = None
         self._pending_box: tuple[float, np.ndarray] | None = None
@@ -231,6 +250,7 @@ class Identifier:
         self._conf = 1.0
         self._clear_candidates()
         self._suspect = None
+        self._probation = None
         self._pending_box = None
         self._anchor = self._anchor_of(t, track)
         self._event(t, "select", track.track_id, reason)
@@ -366,6 +386,20 @@ class Identifier:
             self._suspect = tr.track_id
             self._lose(t, f"confidence {self._conf:.2f} < {rc.lost_below}")
             return None
+        if tracking and self._probation is not None and app is not None and not hidden:
+            self._probation.append(float(app))
+            if len(self._probation) >= rc.accept_frames:
+                mean = float(np.mean(self._probation))
+                if mean < rc.accept_above:
+                    # Not confirmed: a look-alike passed the fast path by chance. Its sightings say nothing
+                    # about where the target is, so the gate goes back to the target's own last sighting.
+                    self._suspect = tr.track_id
+                    anchor = self._probation_anchor
+                    self._lose(t, f"not confirmed: mean appearance {mean:.2f} over {len(self._probation)} "
+                                  f"looks < {rc.accept_above}")
+                    self._anchor = anchor
+                    return None
+                self._probation = None
 
         others = [o for o in tracks if o.track_id != tr.track_id and o.confirmed]
         if tracking:
@@ -379,7 +413,7 @@ class Identifier:
             # a nearer person the tracker may swap identities, and a doubtful look may be such a swap;
             # then the gate stays on the target's own predicted path.
             self._anchor = self._anchor_of(t, tr)
-        if observed and f is not None and not overlapped \
+        if observed and f is not None and not overlapped and self._probation is None \
                 and self._conf >= self.cfg.appearance.learn_min_confidence:
             self._learn(tr, tracks, feats)
         if not tracking and self.model.n_pos >= self.cfg.appearance.initial_samples:
@@ -406,12 +440,15 @@ class Identifier:
         for tid in list(self._switch_streak):
             if tid not in alive:
                 del self._switch_streak[tid]
+                self._switch_looks.pop(tid, None)
         best, best_a = None, -1.0
         for o, a in cand:
             if a >= rc.accept_above and a >= a_t + rc.switch_margin:
                 self._switch_streak[o.track_id] = self._switch_streak.get(o.track_id, 0) + 1
+                self._switch_looks.setdefault(o.track_id, []).append(float(a))
             else:
                 self._switch_streak[o.track_id] = 0
+                self._switch_looks.pop(o.track_id, None)
                 continue
             # Inside the motion gate of the target, appearance and motion agree: an identity swap
             # between overlapping tracks, or the tracker restarted the target's track nearby.
@@ -427,7 +464,8 @@ class Identifier:
         if best is None:
             return None
         old = tr.track_id
-        self._adopt(t, best, best_a, "switch", f"from track {old}: appearance {best_a:.2f} vs {a_t:.2f}")
+        looks = self._switch_looks.get(best.track_id, [best_a])
+        self._adopt(t, best, best_a, "switch", f"from track {old}: appearance {best_a:.2f} vs {a_t:.2f}", looks)
         est = _estimate_from_track(t, best, pose)
         est.state, est.confidence = self._state.value, float(self._conf)
         return est
@@ -438,23 +476,34 @@ class Identifier:
         self._state = IdentState.LOST
         self._target = None
         self._clear_candidates()
-        self._switch_streak.clear()
+        self._probation = None
 
     def _clear_candidates(self) -> None:
         self._streak.clear()
         self._strong.clear()
+        self._looks.clear()
         self._switch_streak.clear()
+        self._switch_looks.clear()
         self._cand_pos.clear()
         self._dead.clear()
 
-    def _adopt(self, t: float, tr: Track, conf: float, kind: str, detail: str) -> None:
-        """The same person found on another track: keep the appearance model."""
+    def _adopt(self, t: float, tr: Track, conf: float, kind: str, detail: str,
+               looks: list[float] | None = None) -> None:
+        """The same person found on another track: keep the appearance model.
+
+        ``looks``: the appearance of each frame of the evidence that took it. Fewer than
+        ``accept_frames`` (a fast acceptance: gated, strong or swap) put the track on probation
+        until it has shown that many looks (see :meth:`_follow`).
+        """
         self._target = tr.track_id
         self._state = IdentState.TRACKING if self.model.n_pos >= self.cfg.appearance.initial_samples \
             else IdentState.TRAINING
         self._conf = float(max(conf, self.cfg.reid.accept_above))
         self._clear_candidates()
         self._suspect = None
+        confirmed = looks is None or self._state != IdentState.TRACKING or len(looks) >= self.cfg.reid.accept_frames
+        self._probation = None if confirmed else list(looks)
+        self._probation_anchor = self._anchor
         self._anchor = self._anchor_of(t, tr)
         self._event(t, kind, tr.track_id, detail)
 
@@ -470,9 +519,11 @@ class Identifier:
                 # A tracker that fragments a person's track: remember the evidence where it ended.
                 if self._streak[tid] > 0 and tid in self._cand_pos:
                     x, y = self._cand_pos[tid]
-                    self._dead.append((t, x, y, self._streak[tid], self._strong.get(tid, 0)))
+                    self._dead.append((t, x, y, self._streak[tid], self._strong.get(tid, 0),
+                                       self._looks.get(tid, [])))
                 self._streak.pop(tid, None)
                 self._strong.pop(tid, None)
+                self._looks.pop(tid, None)
                 self._cand_pos.pop(tid, None)
         self._dead = [d for d in self._dead if t - d[0] <= rc.inherit_s]
         for tr in cands:
@@ -481,8 +532,9 @@ class Identifier:
                 j = min(range(len(self._dead)), key=lambda i: math.hypot(tr.x - self._dead[i][1],
                                                                           tr.y - self._dead[i][2]))
                 if math.hypot(tr.x - self._dead[j][1], tr.y - self._dead[j][2]) <= rc.gate_m:
-                    _, _, _, st, sg = self._dead.pop(j)
+                    _, _, _, st, sg, lk = self._dead.pop(j)
                     self._streak[tr.track_id], self._strong[tr.track_id] = st, sg
+                    self._looks[tr.track_id] = list(lk)
             self._cand_pos[tr.track_id] = (tr.x, tr.y)
         apps = [self.scores.get(tr.track_id) for tr in cands]
         n_in_gate = sum(self._motion(t, tr)[1] for tr in cands)
@@ -502,6 +554,10 @@ class Identifier:
                 passes = a_val >= rc.accept_above
                 need = rc.accept_frames_gated if gated else rc.accept_frames
             self._streak[tr.track_id] = self._streak.get(tr.track_id, 0) + 1 if passes else 0
+            if a is not None and passes:
+                self._looks.setdefault(tr.track_id, []).append(a_val)
+            else:
+                self._looks.pop(tr.track_id, None)
             if a is not None:
                 strong = self._strong.get(tr.track_id, 0) + 1 if a_val >= rc.strong_above else 0
                 self._strong[tr.track_id] = strong
@@ -513,7 +569,8 @@ class Identifier:
             if passes and self._streak[tr.track_id] >= need and score > best_score:
                 best, best_score, best_app = tr, score, a_val
         if best is not None:
-            self._adopt(t, best, best_score, "reid", f"appearance {best_app:.2f}")
+            self._adopt(t, best, best_score, "reid", f"appearance {best_app:.2f}",
+                        self._looks.get(best.track_id) if have_model else None)
             est = _estimate_from_track(t, best, pose)
             est.state, est.confidence = self._state.value, float(self._conf)
             return est

@@ -11,7 +11,6 @@ reference counts and joint positions were measured on exactly these pixels.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import os
 import shutil
 import subprocess
@@ -21,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rpfd.errors import RpfdError
+from rpfd.perception.models import sha256_file
 
 
 @dataclass(frozen=True)
@@ -52,14 +52,6 @@ def data_dir() -> Path:
         return Path(env).expanduser()
     xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(xdg) / "rpfd" / "data"
-
-
-def _sha256(p: Path) -> str:
-    h = hashlib.sha256()
-    with open(p, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def data_path(name: str) -> Path:
@@ -119,7 +111,7 @@ def fetch(names: list[str] | None = None, force: bool = False) -> int:
         f = FILES[n]
         p = d / n
         if p.is_file() and not force:
-            if _sha256(p) == f.sha256:
+            if sha256_file(p) == f.sha256:
                 _log(f"{n}: cached, sha256 ok")
                 continue
             raise RpfdError(f"{p}: sha256 mismatch (corrupt cache); re-fetch with `rpfd data fetch --force`")
@@ -144,7 +136,7 @@ def fetch(names: list[str] | None = None, force: bool = False) -> int:
                 raise RpfdError(f"{debs[-1]}: extraction failed: {tar.stderr.strip()[-300:]}")
         for f in todo:
             src = work / f.member
-            got = _sha256(src)
+            got = sha256_file(src)
             if got != f.sha256:
                 raise RpfdError(f"{src}: sha256 {got[:12]}... != pinned {f.sha256[:12]}... "
                                 f"(the Debian package {f.package} changed?)")
