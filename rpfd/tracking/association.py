@@ -31,6 +31,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.special import chdtrc
 
 INFEASIBLE = 1e9
+_EYE = [np.eye(k)[None, None] for k in range(17)]  # (1, 1, k, k) identities, up to 16 components
 
 
 def assign(cost: np.ndarray, feasible: np.ndarray) -> list[tuple[int, int]]:
@@ -61,15 +62,15 @@ def mahalanobis_costs(
     if T == 0 or D == 0:
         return cost, d2, feasible
     patterns: dict[bytes, list[int]] = {}
-    for d in range(D):
-        if mask[d].any():
+    for d, has in enumerate(mask.any(axis=1).tolist()):
+        if has:
             patterns.setdefault(mask[d].tobytes(), []).append(d)
     for key, dets in patterns.items():
         cols = np.flatnonzero(np.frombuffer(key, dtype=bool))
         k = len(cols)
         dets_a = np.asarray(dets)
-        S = cov[:, cols][:, :, cols][:, None, :, :] + (
-            r_var[dets_a][:, cols][None, :, :, None] * np.eye(k)[None, None])  # (T, Dp, k, k)
+        S = cov[:, cols][:, :, cols][:, None, :, :] + (  # (T, Dp, k, k)
+            r_var[dets_a][:, cols][None, :, :, None] * (_EYE[k] if k < len(_EYE) else np.eye(k)[None, None]))
         nu = z[dets_a][:, cols][None, :, :] - mean[:, cols][:, None, :]  # (T, Dp, k)
         sol = np.linalg.solve(S, nu[..., None])[..., 0]
         dd = np.einsum("tdk,tdk->td", nu, sol)

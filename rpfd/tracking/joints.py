@@ -149,14 +149,15 @@ def extract_all(dets: list[Detection], image_size: tuple[int, int], cfg: JointsC
     kp = np.array([d.keypoints for d in dets], dtype=float).reshape(D, 17, 3)
     box = np.array([d.box for d in dets], dtype=float).reshape(D, 4)
     m = cfg.border_margin_px
-    cut = np.stack([box[:, 0] <= m, box[:, 1] <= m, box[:, 2] >= w_img - 1 - m, box[:, 3] >= h_img - 1 - m], axis=1)
+    cut = np.concatenate([box[:, :2] <= m, box[:, 2:] >= np.array([w_img - 1 - m, h_img - 1 - m])], axis=1)  # l, t, r, b
     box_h = np.maximum(box[:, 3] - box[:, 1], 1.0)
     box_cu = 0.5 * (box[:, 0] + box[:, 2])
     sides_whole = ~cut[:, 0] & ~cut[:, 2]
-    # A keypoint is seen when confident, finite and off the image border.
+    # A keypoint is seen when confident, finite and off the image border (the border test
+    # also rejects NaN and infinite pixels: every comparison with them is False or out of bounds).
     with np.errstate(invalid="ignore"):
-        ok = ((kp[..., 2] >= cfg.min_confidence) & np.isfinite(kp[..., :2]).all(axis=-1)
-              & (kp[..., 0] > m) & (kp[..., 0] < w_img - 1 - m) & (kp[..., 1] > m) & (kp[..., 1] < h_img - 1 - m))
+        xy = kp[..., :2]
+        ok = (kp[..., 2] >= cfg.min_confidence) & ((xy > m) & (xy < np.array([w_img - 1 - m, h_img - 1 - m]))).all(axis=-1)
     A, B = kp[:, _PA], kp[:, _PB]  # (D, 4, 3) left / right sides of the four groups
     ca, cb = ok[:, _PA], ok[:, _PB]
     # Sides disagreeing by more than pair_max_dv_frac of the box height: keep the more confident one.
@@ -175,7 +176,7 @@ def extract_all(dets: list[Detection], image_size: tuple[int, int], cfg: JointsC
     valid[:, :4] = both | one
     lateral[:, :4] = np.where(one & ~sides_whole[:, None], cfg.single_side_extra_m, 0.0)
     sigma = np.empty((D, N_CUES))
-    sigma[:, :4] = np.asarray(cfg.sigma_px)[None, :] + cfg.sigma_rel * np.asarray(cfg.sigma_rel_factor)[None, :] * box_h[:, None]
+    sigma[:, :4] = np.array(cfg.sigma_px) + (cfg.sigma_rel * np.array(cfg.sigma_rel_factor)) * box_h[:, None]
     sigma[:, BOTTOM] = cfg.bottom_sigma_px + cfg.box_sigma_rel * box_h
     sigma[:, TOP] = cfg.top_sigma_px + cfg.box_sigma_rel * box_h
     if cfg.use_box_bottom:
@@ -199,10 +200,11 @@ def extract_all(dets: list[Detection], image_size: tuple[int, int], cfg: JointsC
     # One side cut by the border: the other edge, u_bar +- f_x M_W / (2 z), is still a range cue.
     edge = np.where(cut[:, 0] & ~cut[:, 2], 1, np.where(cut[:, 2] & ~cut[:, 0], -1, 0)) * int(cfg.use_box_width)
     full = valid[:, :5].all(axis=1)
+    # Python scalars through tolist (the same values as float() / bool() / int() of each element).
     return [
-        JointObservation(uv[i], valid[i], sigma[i], lateral[i], float(width[i]), bool(width_valid[i]), box[i],
-                         tuple(bool(c) for c in cut[i]), bool(full[i]), float(box_h[i]), int(edge[i]))
-        for i in range(D)
+        JointObservation(uv[i], valid[i], sigma[i], lateral[i], wi, wv, box[i], tuple(ci), fi, bh, ei)
+        for i, wi, wv, ci, fi, bh, ei in zip(range(D), width.tolist(), width_valid.tolist(), cut.tolist(),
+                                             full.tolist(), box_h.tolist(), edge.tolist())
     ]
 
 

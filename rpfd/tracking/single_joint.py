@@ -82,7 +82,7 @@ class SingleJointTracker(TrackerBase):
         Returns the pixel means (T, 4) and covariances (T, 4, 4) of the unscented transform.
         """
         F, Q = self._FQ5(dt)
-        X = np.array([tr.ukf.x for tr in self.tracks]) @ F.T
+        X = (F @ np.array([tr.ukf.x for tr in self.tracks])[..., None])[..., 0]
         P = F @ np.array([tr.ukf.P for tr in self.tracks]) @ F.T + Q
         P = 0.5 * (P + P.transpose(0, 2, 1))
         sp = np.hypot(X[:, -2], X[:, -1])
@@ -102,9 +102,9 @@ class SingleJointTracker(TrackerBase):
             tr.sigmas = sig[t]
             tr.pred = {"px": px[t]}
         Z = px.reshape(T, S, 4)
-        mean = np.einsum("s,tsc->tc", self.points.Wm, Z)
+        mean = self.points.Wm @ Z
         dZ = Z - mean[:, None, :]
-        cov = np.einsum("s,tsc,tsd->tcd", self.points.Wc, dZ, dZ)
+        cov = (dZ.transpose(0, 2, 1) * self.points.Wc) @ dZ
         return mean, cov
 
     def update(self, frame: FrameObservations) -> list[Track]:

@@ -55,6 +55,33 @@ _BLOCK_IDX = {
 }
 
 
+class _Projection:
+    """One frame's sigma points of some tracks and their projections, as arrays over those tracks.
+
+    sig (T, S, 4); u, v (T, S, 6) cue pixels; w, ug (T, S) box width and ground-point u;
+    amean (T, C), acov (T, C, C) box-space mean / covariance; bxy (T, 2) predicted base_link
+    location; G, L (T, 6, 2, 2) pixel-noise geometry; in_view (T,).
+    """
+
+    __slots__ = ("sig", "u", "v", "w", "ug", "amean", "acov", "bxy", "G", "L", "in_view")
+
+    def __init__(self, **arrays: np.ndarray):
+        for k, a in arrays.items():
+            setattr(self, k, a)
+
+
+class _TrackPred:
+    """One track's row of a :class:`_Projection`: ``pred["u"]`` is that track's (S, 6) array, etc."""
+
+    __slots__ = ("batch", "row")
+
+    def __init__(self, batch: _Projection, row: int):
+        self.batch, self.row = batch, row
+
+    def __getitem__(self, name: str):
+        return getattr(self.batch, name)[self.row]
+
+
 @dataclass
 class TrackState:
     """Internal state of one track (the public :class:`rpfd.types.Track` is made from it)."""
@@ -77,16 +104,16 @@ class TrackState:
     reject_streak: int = 0
     # Per-frame scratch: sigma points and their projections.
     sigmas: np.ndarray | None = None
-    pred: dict | None = None
+    pred: _TrackPred | None = None
 
     def __post_init__(self) -> None:
         if self.fits is None:
             self.fits = []
 
     def public(self) -> Track:
-        x = self.ukf.x
+        x = self.ukf.x.tolist()
         return Track(
-            track_id=self.track_id, x=float(x[0]), y=float(x[1]), vx=float(x[-2]), vy=float(x[-1]),
+            track_id=self.track_id, x=x[0], y=x[1], vx=x[-2], vy=x[-1],
             cov=self.ukf.P[:2, :2].copy(), confirmed=self.confirmed, hits=self.hits, misses=self.misses,
             box=None if self.box is None else self.box.copy(), detection_index=self.detection_index,
             feature=self.feature, keypoints=self.keypoints,
@@ -175,7 +202,9 @@ class TrackerBase:
             return
         xy = np.array([tr.ukf.x[:2] for tr in self.tracks])
         d = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
-        ii, jj = np.nonzero(np.triu(d < lc.merge_dist_m, 1))
+        ii, jj = np.nonzero(d < lc.merge_dist_m)
+        upper = ii < jj  # each pair once, in row-major order
+        ii, jj = ii[upper], jj[upper]
         close: dict[tuple[int, int], int] = {}
         drop: set[int] = set()
         for i, j in zip(ii, jj):
@@ -201,6 +230,8 @@ class TrackerBase:
         if cost.size == 0:
             return []
         conf = np.array([tr.confirmed for tr in self.tracks], dtype=bool)
+        if conf.all() or not conf.any():  # one class of tracks: a single assignment
+            return assign(cost, feasible)
         pairs: list[tuple[int, int]] = []
         used = np.zeros(cost.shape[1], dtype=bool)
         for rows in (np.flatnonzero(conf), np.flatnonzero(~conf)):
@@ -224,6 +255,15 @@ class TrackerBase:
         return [tr.public() for tr in self.tracks]
 
 
+def _gather(preds: list[_TrackPred]):
+    """``take(name)``: the arrays ``name`` of these tracks' predictions, stacked over the tracks."""
+    b0 = preds[0].batch
+    if all(p.batch is b0 for p in preds):
+        idx = np.array([p.row for p in preds])
+        return lambda name: getattr(b0, name)[idx]
+    return lambda name: np.array([p[name] for p in preds])
+
+
 def _frame_image_size(frame: FrameObservations, camera: CameraModel) -> tuple[int, int]:
     return tuple(frame.image_size) if frame.image_size is not None else (camera.width, camera.height)
 
@@ -241,9 +281,11 @@ class VisibleJointTracker(TrackerBase):
         self.gate = GateTable(c.ukf.gate_prob)
         self.assoc_gate = GateTable(c.association.gate_prob)
         self.default_prior = PersonPrior.default(c.prior)
-        self._toward8 = np.concatenate([self.noise.toward, [0.0, 0.0]])
+        toward8 = np.concatenate([self.noise.toward, [0.0, 0.0]])
+        self._toward8 = toward8 if np.any(toward8) else None  # None: no cue is moved (cam_points' fast path)
         self._frames_since_fit = 0
         self.last_obs: list[JointObservation | None] = []
+        self._frame_pred: _Projection | None = None  # this frame's projections of all tracks (in order)
 
     # -- the frame ----------------------------------------------------------
     def update(self, frame: FrameObservations) -> list[Track]:
@@ -282,7 +324,8 @@ class VisibleJointTracker(TrackerBase):
         # Remember, before pruning reorders the list, which track each detection gated with.
         gated_with = {}
         for dj in range(len(det_ids)):
-            gated_with[det_ids[dj]] = [self.tracks[ti].track_id for ti in np.flatnonzero(feasible[:, dj])] if feasible.size else []
+            if dj not in matched_d:  # only unmatched detections may start a track
+                gated_with[det_ids[dj]] = [self.tracks[ti].track_id for ti in np.flatnonzero(feasible[:, dj])] if feasible.size else []
         self._prune()
         for dj, di in enumerate(det_ids):
             if dj in matched_d:
@@ -300,6 +343,7 @@ class VisibleJointTracker(TrackerBase):
         filter, drawing filterpy's Merwe points and projecting them one by one.
         """
         T = len(self.tracks)
+        self._frame_pred = None
         if T == 0:
             return
         F, Q = self._FQ(dt)
@@ -317,17 +361,16 @@ class VisibleJointTracker(TrackerBase):
             sig = batch_sigma_points(X, P, self.points)
         for t, tr in enumerate(self.tracks):
             tr.ukf.x, tr.ukf.P = X[t], P[t]
-        self._project_sigmas(self.tracks, sig, pose)
+        self._frame_pred = self._project_sigmas(self.tracks, sig, pose)
 
     def _predict_measurements(self, tr: TrackState, pose: Pose2D) -> None:
         """Project one track's sigma points (a newborn track)."""
         self._project_sigmas([tr], tr.ukf.sigma_points()[None], pose)
 
-    def _project_sigmas(self, tracks: list[TrackState], sig: np.ndarray, pose: Pose2D) -> None:
+    def _project_sigmas(self, tracks: list[TrackState], sig: np.ndarray, pose: Pose2D) -> _Projection:
         """Every cue's pixels, the width and the box edges of the sigma points sig (T, 2n+1, n)."""
         priors = [self._prior(tr) for tr in tracks]
-        wr = self.cfg.joints.width_ref_height_frac
-        hts = np.array([[*pr.heights, 0.0, pr.stature, wr * pr.stature, 0.0] for pr in priors])  # (T, 8)
+        hts = np.array([self._heights8(pr) for pr in priors])  # (T, 8)
         widths = np.array([pr.width for pr in priors])
         bxy = odom_to_base_xy(sig[..., :2], pose)  # (T, S, 2)
         cam = self.proj.cam_points(bxy, hts, self._toward8)  # (T, S, 8, 3)
@@ -366,11 +409,21 @@ class VisibleJointTracker(TrackerBase):
         um = u[:, 0, N_CUES + 1]
         W = self.camera.width
         in_view = (zmin > 0.15) & (um > -W) & (um < 2 * W) & np.isfinite(am).all(axis=1)
+        batch = _Projection(sig=sig, u=u[..., :N_CUES], v=v[..., :N_CUES], w=w, ug=ug, amean=am, acov=acov,
+                            bxy=bxy[:, 0], G=G, L=Lm, in_view=in_view)
         for t, tr in enumerate(tracks):
             tr.sigmas = sig[t]
-            tr.pred = {"u": u[t, :, :N_CUES], "v": v[t, :, :N_CUES], "w": w[t], "ug": ug[t], "amean": am[t],
-                       "acov": acov[t],
-                       "bxy": bxy[t, 0], "G": G[t], "L": Lm[t], "in_view": bool(in_view[t])}
+            tr.pred = _TrackPred(batch, t)
+        return batch
+
+    def _heights8(self, pr: PersonPrior) -> np.ndarray:
+        """Projected heights: the 6 cues, the width reference point, the ground point (cached on the prior)."""
+        wr = self.cfg.joints.width_ref_height_frac
+        cached = getattr(pr, "_heights8", None)
+        if cached is None or cached[0] != wr:
+            cached = (wr, np.array([*pr.heights, 0.0, pr.stature, wr * pr.stature, 0.0]))
+            pr._heights8 = cached
+        return cached[1]
 
     def _hstd2(self, pr: PersonPrior) -> np.ndarray:
         """Cue height variance: within-person variability plus the prior's own uncertainty."""
@@ -383,8 +436,9 @@ class VisibleJointTracker(TrackerBase):
     def _association_costs(self, obs: list[JointObservation]):
         a = self.cfg.association
         T, D = len(self.tracks), len(obs)
-        mean = np.array([tr.pred["amean"] for tr in self.tracks]).reshape(T, _N_ASSOC)
-        cov = np.array([tr.pred["acov"] for tr in self.tracks]).reshape(T, _N_ASSOC, _N_ASSOC)
+        fp = self._frame_pred
+        mean = fp.amean if T else np.zeros((0, _N_ASSOC))
+        cov = fp.acov if T else np.zeros((0, _N_ASSOC, _N_ASSOC))
         z = np.zeros((D, _N_ASSOC))
         r = np.ones((D, _N_ASSOC))
         mask = np.zeros((D, _N_ASSOC), dtype=bool)
@@ -396,14 +450,14 @@ class VisibleJointTracker(TrackerBase):
             bh = np.array([o.box_height for o in obs])
             bw = np.maximum(box[:, 2] - box[:, 0], 1.0)
             se2 = (a.edge_sigma_px + a.edge_rel_sigma * bw) ** 2
-            z[:, _A_LEFT], z[:, _A_RIGHT] = box[:, 0], box[:, 2]
-            r[:, _A_LEFT] = r[:, _A_RIGHT] = se2
-            mask[:, _A_LEFT], mask[:, _A_RIGHT] = ~cut[:, 0], ~cut[:, 2]
+            # Columns _A_LEFT, _A_RIGHT (side edges), _A_BOTTOM, _A_TOP (box bottom / top v).
+            z[:, _A_LEFT:_A_RIGHT + 1] = box[:, 0:3:2]
+            r[:, _A_LEFT:_A_RIGHT + 1] = se2[:, None]
+            mask[:, _A_LEFT:_A_RIGHT + 1] = ~cut[:, 0:3:2]
             sv2 = (a.bottom_sigma_px + self.cfg.joints.box_sigma_rel * bh) ** 2
-            z[:, _A_BOTTOM], r[:, _A_BOTTOM] = uv[:, BOTTOM, 1], sv2
-            mask[:, _A_BOTTOM] = valid[:, BOTTOM] & a.use_bottom
-            z[:, _A_TOP], r[:, _A_TOP] = uv[:, TOP, 1], sv2
-            mask[:, _A_TOP] = valid[:, TOP] & a.use_top
+            z[:, _A_BOTTOM:_A_TOP + 1] = uv[:, BOTTOM:TOP + 1, 1]
+            r[:, _A_BOTTOM:_A_TOP + 1] = sv2[:, None]
+            mask[:, _A_BOTTOM:_A_TOP + 1] = valid[:, BOTTOM:TOP + 1] & np.array([a.use_bottom, a.use_top])
             # Box useless (cut on both sides, no sole, no head top): fall back on the joints' u.
             none = ~mask[:, :_A_JOINTS].any(axis=1)
             if none.any():
@@ -413,8 +467,7 @@ class VisibleJointTracker(TrackerBase):
                 mask[:, _A_JOINTS:] = valid[:, :4] & none[:, None]
         cost, d2, feasible = mahalanobis_costs(mean, cov, z, r, mask, self.assoc_gate)
         if T and D:
-            out = np.array([not tr.pred["in_view"] for tr in self.tracks])
-            feasible[out] = False
+            feasible[~fp.in_view] = False
         return cost, d2, feasible
 
     # -- the UKF update with the visible cues (eq. 5) ---------------------------
@@ -441,7 +494,9 @@ class VisibleJointTracker(TrackerBase):
         T = len(items)
         trs = [it[0] for it in items]
         obs = [it[1] for it in items]
-        cue_ok = np.array([o.valid for o in obs])  # (T, 6)
+        valid = np.array([o.valid for o in obs])  # (T, 6)
+        anchored = (valid[:, BOTTOM] & (valid[:, :4].sum(axis=1) >= 2)).tolist()  # JointObservation.anchored
+        cue_ok = valid.copy()
         # Row 13: the box width, or the one whole edge of a box cut on one side.
         side = np.array([0 if o.width_valid else o.edge_side for o in obs])
         w_ok = np.array([o.width_valid or o.edge_side != 0 for o in obs])
@@ -453,41 +508,44 @@ class VisibleJointTracker(TrackerBase):
                     cue_ok[n, exclude] = False
         nc = N_CUES
         m = 2 * nc + 1
-        sig = np.stack([tr.sigmas for tr in trs])  # (T, S, 4)
+        take = _gather([tr.pred for tr in trs])
+        sig = take("sig")  # (T, S, 4)
         zsig = np.empty((T, sig.shape[1], m))
-        zsig[:, :, 0:2 * nc:2] = np.stack([tr.pred["u"] for tr in trs])
-        zsig[:, :, 1:2 * nc:2] = np.stack([tr.pred["v"] for tr in trs])
-        wsig = np.stack([tr.pred["w"] for tr in trs])  # (T, S)
-        ugs = np.stack([tr.pred["ug"] for tr in trs])
+        zsig[:, :, 0:2 * nc:2] = take("u")
+        zsig[:, :, 1:2 * nc:2] = take("v")
+        wsig = take("w")  # (T, S)
+        ugs = take("ug")
         zsig[:, :, -1] = np.where(side[:, None] == 0, wsig, ugs + 0.5 * side[:, None] * wsig)
-        uv = np.stack([o.uv for o in obs])
+        uv = np.array([o.uv for o in obs])
         z = np.empty((T, m))
-        z[:, 0:2 * nc:2], z[:, 1:2 * nc:2] = uv[..., 0], uv[..., 1]
+        z[:, :2 * nc] = uv.reshape(T, 2 * nc)  # u0, v0, u1, v1, ...
         z[:, -1] = [o.width if o.width_valid else (o.edge_u if o.edge_side else 0.0) for o in obs]
         # R: per-cue 2x2 pixel blocks (measurement.pixel_noise, geometry precomputed), width variance.
-        sp2 = np.stack([o.sigma_px for o in obs]) ** 2
-        lat2 = np.stack([o.lateral_extra_m for o in obs]) ** 2
-        Rb = np.stack([tr.pred["G"] for tr in trs]) + lat2[..., None, None] * np.stack([tr.pred["L"] for tr in trs])
+        sp2 = np.array([o.sigma_px for o in obs]) ** 2
+        lat2 = np.array([o.lateral_extra_m for o in obs]) ** 2
+        Rb = take("G") + lat2[..., None, None] * take("L")
         Rb[..., 0, 0] += sp2
         Rb[..., 1, 1] += sp2
         R = np.zeros((T, m, m))
         rr, cc = _BLOCK_IDX[nc]
         R[:, rr, cc] = Rb.reshape(T, -1)
-        rel = np.array([math.hypot(self.noise.width_rel, self._prior(tr).width_std / self._prior(tr).width) for tr in trs])
+        priors = [self._prior(tr) for tr in trs]
+        rel = np.array([math.hypot(self.noise.width_rel, pr.width_std / pr.width) for pr in priors])
         w0 = wsig[:, 0]
         se = self.cfg.association.edge_sigma_px
         R[:, -1, -1] = np.where(side == 0, (rel * w0) ** 2, (0.5 * rel * w0) ** 2 + se * se)
         Wm, Wc = self.points.Wm, self.points.Wc
         zhat = np.einsum("s,tsm->tm", Wm, zsig)
-        X = np.stack([tr.ukf.x for tr in trs])
+        X = np.array([tr.ukf.x for tr in trs])
         dX = sig - X[:, None, :]
         g2, g1 = self.gate(2), self.gate(1)
+        diag_m = np.arange(m)
 
         def solve(keep_cue, keep_w):
             rows = np.concatenate([np.repeat(keep_cue, 2, axis=1), keep_w[:, None]], axis=1)  # (T, m)
             dZ = (zsig - zhat[:, None, :]) * rows[:, None, :]
             S = np.einsum("s,tsm,tsn->tmn", Wc, dZ, dZ) + R * (rows[:, :, None] & rows[:, None, :])
-            S[:, np.arange(m), np.arange(m)] += ~rows  # identity on the padded rows
+            S[:, diag_m, diag_m] += ~rows  # identity on the padded rows
             Pxz = np.einsum("s,tsi,tsm->tim", Wc, dX, dZ)
             nu = (z - zhat) * rows
             return S, Pxz, nu
@@ -504,17 +562,17 @@ class VisibleJointTracker(TrackerBase):
             S, Pxz, nu = solve(acc_c, acc_w)
         K = np.linalg.solve(S, Pxz.transpose(0, 2, 1)).transpose(0, 2, 1)
         Xn = X + np.einsum("tim,tm->ti", K, nu)
-        Pn = np.stack([tr.ukf.P for tr in trs]) - K @ S @ K.transpose(0, 2, 1)
+        Pn = np.array([tr.ukf.P for tr in trs]) - K @ S @ K.transpose(0, 2, 1)
         Pn = 0.5 * (Pn + Pn.transpose(0, 2, 1))
         sp = np.hypot(Xn[:, 2], Xn[:, 3])
         fast = sp > self.cfg.ukf.max_speed
         if fast.any():
             Xn[fast, 2:] *= (self.cfg.ukf.max_speed / sp[fast])[:, None]
-        diag_ok = (Pn[:, np.arange(4), np.arange(4)] > 0).all(axis=1)
+        diag_ok = (Pn[:, np.arange(4), np.arange(4)] > 0).all(axis=1).tolist()
         n_acc_a = acc_c.sum(axis=1) + acc_w
         n_acc = n_acc_a.tolist()
         any_cue = (cue_ok.any(axis=1) | w_ok).tolist()
-        ranges = np.hypot(*np.stack([tr.pred["bxy"] for tr in trs]).T).tolist()
+        ranges = np.hypot(*take("bxy").T).tolist()
         for n, tr in enumerate(trs):
             o = obs[n]
             if n_acc[n]:
@@ -527,7 +585,7 @@ class VisibleJointTracker(TrackerBase):
                     self._relocate(tr, o, pose)
             else:
                 tr.reject_streak = 0
-            if o.anchored:
+            if anchored[n]:
                 if tr.samples is None:
                     tr.samples = SampleWindow(self.cfg.prior)
                 tr.samples.add(o, ranges[n])

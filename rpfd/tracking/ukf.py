@@ -84,20 +84,28 @@ def merwe_lambda(points: MerweScaledSigmaPoints) -> float:
     return points.alpha ** 2 * (points.n + points.kappa) - points.n
 
 
+def _cholesky_upper(A: np.ndarray) -> np.ndarray:
+    """Upper Cholesky factors of a stack of matrices (LAPACK potrf 'U', as scipy's ``cholesky``)."""
+    try:
+        return np.linalg.cholesky(A, upper=True)
+    except TypeError:  # numpy < 2.0: the lower factor's transpose (equal up to round-off)
+        return np.linalg.cholesky(A).swapaxes(-1, -2)
+
+
 def batch_sigma_points(X: np.ndarray, P: np.ndarray, points: MerweScaledSigmaPoints) -> np.ndarray | None:
     """Merwe sigma points of T filters at once, (T, 2n+1, n): x, x + sqrt((n+lambda) P)_k, x - ...
 
     The same points as ``points.sigma_points`` (filterpy takes the rows of the upper
-    Cholesky factor U; the columns of the lower factor L = U^T are those rows).
+    Cholesky factor U, computed here by the same LAPACK routine, so bit for bit
+    with numpy >= 2).
     Returns ``None`` if some P is not positive definite (the caller repairs it).
     """
     n = points.n
     try:
-        L = np.linalg.cholesky((n + merwe_lambda(points)) * P)
+        U = _cholesky_upper((n + merwe_lambda(points)) * P)
     except np.linalg.LinAlgError:
         return None
-    Lt = L.transpose(0, 2, 1)
-    return np.concatenate([X[:, None, :], X[:, None, :] + Lt, X[:, None, :] - Lt], axis=1)
+    return np.concatenate([X[:, None, :], X[:, None, :] + U, X[:, None, :] - U], axis=1)
 
 
 class GateTable:
