@@ -20,6 +20,7 @@ import asyncio
 import logging
 import math
 import signal
+import sys
 import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
@@ -29,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from rpfd.daemon.health import Health
+from rpfd.daemon.priority import SOURCE_NICE, lower_thread_priority
 from rpfd.daemon.recorder import Recorder
 from rpfd.daemon.sdnotify import SdNotifier
 from rpfd.daemon.stages import ControlStep, Estimate, FrameStep, LatestQueue, build_stages, camera_model
@@ -39,6 +41,7 @@ from rpfd.sources.base import Frame, SourceError
 log = logging.getLogger("rpfd.daemon")
 
 EXIT_OK, EXIT_FAILURE, EXIT_DRIVER, EXIT_SOURCE = 0, 1, 3, 4
+SWITCH_INTERVAL_S = 0.001  # GIL hand-over bound while the daemon runs (Python's default: 5 ms)
 
 
 @dataclass
@@ -74,10 +77,16 @@ class Daemon:
         self.exit_code, self.reason = EXIT_OK, "finished"
         self.signal_time: float | None = None  # time.monotonic() of SIGTERM/SIGINT
         self.signal_stop_s: float | None = None  # signal -> driver.stop() returned
-        self._io = ThreadPoolExecutor(1, thread_name_prefix="rpfd-io")
+        # The source's reads (decoding the next frame of a file/log) and driver connects yield to the frame path.
+        self._io = ThreadPoolExecutor(1, thread_name_prefix="rpfd-io", initializer=lower_thread_priority,
+                                      initargs=(SOURCE_NICE,))
         self._infer = ThreadPoolExecutor(profile.daemon.inference_threads, thread_name_prefix="rpfd-infer")
         self._track = ThreadPoolExecutor(1, thread_name_prefix="rpfd-track")
         self.frames = LatestQueue(profile.daemon.queue_size)
+        self._frames_idle = asyncio.Event()  # set while the frame task has nothing to do
+        self._frames_idle.set()
+        self._record_error: BaseException | None = None
+        self._in_flight = 0  # frames taken by the frame task and not yet logged
 
     # -- stopping --------------------------------------------------------------
     def request_stop(self, reason: str, code: int = EXIT_OK) -> None:
@@ -178,7 +187,7 @@ class Daemon:
     async def _source_task(self, loop: asyncio.AbstractEventLoop) -> None:
         src = self.source
         pace = src.finite and src.realtime
-        media0 = wall0 = None
+        media0 = wall0 = prev_media = None
         while not self._stopping:
             try:
                 frame = await loop.run_in_executor(self._io, src.read)
@@ -209,11 +218,25 @@ class Daemon:
                 await self.frames.put_wait(frame)  # offline: take every frame, as fast as the pipeline goes
             else:
                 self.frames.put(frame)
+            if pace:
+                # A recorded file/log read ahead in real time: read (and decode) the next frame once this one
+                # is processed, not while the detector runs on it (the two would share the cores and the
+                # GIL), but no later than half a frame interval, so that the next one is still on time.
+                interval = 0.1 if prev_media is None else frame.media_t - prev_media
+                prev_media = frame.media_t
+                self._frames_idle.clear()
+                try:
+                    await asyncio.wait_for(self._frames_idle.wait(), min(0.5, max(0.0, interval / 2)))
+                except asyncio.TimeoutError:
+                    pass
 
     async def _frame_task(self, loop: asyncio.AbstractEventLoop) -> None:
         step = self.frame_step
         while True:
             frame = await self.frames.get()
+            self._in_flight += 1
+            if self._record_error is not None:
+                raise self._record_error
             t_start = loop.time()
             if frame.observations is not None:
                 fo = frame.observations
@@ -224,17 +247,35 @@ class Daemon:
                 fo = await loop.run_in_executor(self._infer, step.perceive, frame.image, frame.t)
                 fo.odom = frame.odom
             if self.virtual:
-                target = step.track(fo)  # deterministic, costs no simulated time
+                target, tracks = step.track_only(fo)  # deterministic, costs no simulated time
             else:
-                target = await loop.run_in_executor(self._track, step.track, fo)
+                target, tracks = await loop.run_in_executor(self._track, step.track_only, fo)
             now = loop.time()
             self.latest = Estimate(target, frame.t, now)
             self.estimate_latencies.append(now - frame.t)
-            self._new_estimate.set()
+            self._new_estimate.set()  # the control tick on it runs while the frame is logged below
             self.health.beat("frames", now, now - t_start)
             if self.world is not None:
                 self.world.judge(target, fo.t)
-            self.frames.task_done()
+            # Logging the frame's detections/estimate is off the frame->command path: queued on the
+            # tracking thread (FIFO: done before the next frame is tracked, the tracks untouched until
+            # then); the frame counts as handled (frames.join(), source end) once it is logged.
+            if self.virtual:
+                step.record(fo, target, tracks)
+                self._frame_handled(None)
+            else:
+                rec = loop.run_in_executor(self._track, step.record, fo, target, tracks)
+                rec.add_done_callback(self._frame_handled)
+
+    def _frame_handled(self, rec: asyncio.Future | None) -> None:
+        """A frame is processed and logged (the done-callback of its logging)."""
+        if rec is not None and not rec.cancelled() and rec.exception() is not None:
+            self._record_error = rec.exception()  # raised by the frame task: the daemon stops, exit 1
+            self.request_stop(f"frames failed: {self._record_error}", EXIT_FAILURE)
+        self.frames.task_done()
+        self._in_flight -= 1
+        if self._in_flight == 0 and self.frames.qsize() == 0:
+            self._frames_idle.set()
 
     async def _control_task(self, loop: asyncio.AbstractEventLoop) -> None:
         d = self.p.daemon
@@ -378,6 +419,11 @@ class Daemon:
     async def run(self) -> RunResult:
         loop = asyncio.get_running_loop()
         wall0, clock0 = time.monotonic(), loop.time()
+        switch0 = sys.getswitchinterval()
+        if not self.virtual:
+            # A thread back from the detector (GIL released) or woken for a control tick gets the GIL
+            # within 1 ms of asking, not within Python's default 5 ms, from whichever thread holds it.
+            sys.setswitchinterval(min(switch0, SWITCH_INTERVAL_S))
         signals = (signal.SIGTERM, signal.SIGINT) if self.install_signals else ()
         for sig in signals:
             loop.add_signal_handler(sig, self._on_signal, sig)
@@ -415,6 +461,7 @@ class Daemon:
             await self._close(loop)
             for sig in signals:
                 loop.remove_signal_handler(sig)
+            sys.setswitchinterval(switch0)
         summ = self.summary(loop.time() - clock0, time.monotonic() - wall0)
         return RunResult(self.exit_code, self.reason, summ, list(self.logger.stats.files) if self.logger else [])
 

@@ -125,13 +125,23 @@ class FrameStep:
         return self.s.perception.process(image, t)
 
     def track(self, fo: FrameObservations) -> TargetEstimate:
+        target, tracks = self.track_only(fo)
+        self.record(fo, target, tracks)
+        return target
+
+    def track_only(self, fo: FrameObservations) -> tuple[TargetEstimate, list]:
+        """Tracking + identification, without logging (the daemon publishes the estimate first,
+        then logs it with :meth:`record`, on the same thread, before the next frame is tracked)."""
         tracks = self.s.tracker.update(fo)
         target = self.s.identifier.update(fo, tracks)
         self.frames += 1
         self.last_tracks = tracks
+        return target, tracks
+
+    def record(self, fo: FrameObservations, target: TargetEstimate, tracks: list) -> None:
+        """Log a frame's detections and estimate (what :meth:`track` logs)."""
         self.rec.observations(fo, target.box if target.found else None)
         self.rec.estimate(fo.t, target, tracks)
-        return target
 
 
 @dataclass

@@ -83,11 +83,21 @@ def _quat_yaw(yaw: float) -> fm.Quaternion:
     return fm.Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
 
 
-def _quat_matrix(r: np.ndarray) -> fm.Quaternion:
-    from scipy.spatial.transform import Rotation
+_QUAT_CACHE: dict[bytes, tuple[float, float, float, float]] = {}
 
-    x, y, z, w = Rotation.from_matrix(r).as_quat()
-    return fm.Quaternion(x=float(x), y=float(y), z=float(z), w=float(w))
+
+def _quat_matrix(r: np.ndarray) -> fm.Quaternion:
+    # The camera's mounting rotation is logged with every odometry tick (/tf): convert it once.
+    key = np.ascontiguousarray(r, dtype=float).tobytes()
+    q = _QUAT_CACHE.get(key)
+    if q is None:
+        from scipy.spatial.transform import Rotation
+
+        x, y, z, w = Rotation.from_matrix(r).as_quat()
+        q = (float(x), float(y), float(z), float(w))
+        if len(_QUAT_CACHE) < 64:
+            _QUAT_CACHE[key] = q
+    return fm.Quaternion(x=q[0], y=q[1], z=q[2], w=q[3])
 
 
 def compressed_image(t_ns: int, jpeg: bytes) -> fm.CompressedImage:

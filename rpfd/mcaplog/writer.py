@@ -9,8 +9,13 @@
 * Disk-space guard: below ``min_free_mb`` free, images are no longer logged; below a
   quarter of it, nothing is; an I/O error (``ENOSPC``...) closes the file and logging
   stops until space is back. The robot keeps driving in every case: ``log()`` never
-  raises and never blocks (it drops and counts when the queue is full), unless the
+  raises and never blocks (it drops and counts when the queue is full; frames already
+  when it is half full, so that the smaller messages keep their room), unless the
   logger was made ``blocking`` for offline replay, where nothing may be lost.
+* The writer thread stays out of the frame path's way: it runs at a lower OS priority
+  (``thread_nice``, :mod:`rpfd.daemon.priority`) and, once its queue is empty, sleeps
+  ``batch_s`` before looking again, so it wakes (and takes the GIL) some 50 times a second
+  for a batch instead of once per message.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from mcap.writer import CompressionType, Writer
 
 from rpfd import __version__
 from rpfd.daemon.config import LoggingConfig
+from rpfd.daemon.priority import LOGGER_NICE, lower_thread_priority
 from rpfd.mcaplog.messages import JSON_SCHEMAS, TOPICS, proto_schema
 
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
@@ -56,14 +62,18 @@ class McapLogger:
 
     def __init__(self, cfg: LoggingConfig, *, profile_yaml: str = "", metadata: dict[str, str] | None = None,
                  path: str | Path | None = None, blocking: bool = False, queue_max: int = 512,
-                 free_bytes: Callable[[Path], int] | None = None, open_file: Callable[[Path], Any] | None = None) -> None:
+                 free_bytes: Callable[[Path], int] | None = None, open_file: Callable[[Path], Any] | None = None,
+                 thread_nice: int = LOGGER_NICE, batch_s: float = 0.02) -> None:
         self.cfg = cfg
+        self.thread_nice = thread_nice
+        self.batch_s = batch_s
         self.profile_yaml = profile_yaml
         self.metadata = {k: str(v) for k, v in (metadata or {}).items()}
         self.fixed_path = Path(path) if path is not None else None
         self.directory = self.fixed_path.parent if self.fixed_path else Path(cfg.directory)
         self.blocking = blocking
         self.stats = LogStats(level="full" if cfg.enabled else "disabled")
+        self._queue_max = queue_max
         self._q: queue.Queue = queue.Queue(maxsize=0 if blocking else queue_max)
         self._free_bytes = free_bytes or (lambda p: shutil.disk_usage(p).free)
         self._open_file = open_file or (lambda p: open(p, "wb"))
@@ -107,6 +117,11 @@ class McapLogger:
         if index % self.cfg.image_every != 0 or self.stats.level != "full":
             self.stats.images_skipped += 1
             return
+        if not self.blocking and self._q.qsize() >= self._queue_max // 2:
+            # The writer is behind (a starved CPU): frames are the first to go, so that the
+            # detections, estimates and commands behind them still find room.
+            self.stats.dropped_queue += 1
+            return
         self._put(("/camera/image", int(t_ns), image, True))
 
     def close(self, timeout: float = 5.0) -> None:
@@ -134,6 +149,7 @@ class McapLogger:
             self.stats.dropped_queue += 1
 
     def _run(self) -> None:
+        lower_thread_priority(self.thread_nice)
         while True:
             try:
                 item = self._q.get(timeout=0.2)
@@ -151,6 +167,8 @@ class McapLogger:
                 self._chunk_started = None
             if self._writer is not None and self.fixed_path is None and self._needs_rotation(now):
                 self._finish_file()
+            if item is not None and self.batch_s > 0 and self._q.empty():
+                time.sleep(self.batch_s)  # let a batch gather: one wake-up (and GIL hand-over) for many messages
 
     def _handle(self, item: tuple) -> None:
         topic, t_ns, message, is_image = item
