@@ -308,6 +308,7 @@ daemon:  # Daemon loop rates, queues, executor, health and failure policy.
   # duration_s: null  # stop after this long (clock seconds); null = run until stopped (the sim uses sim.duration_s)
   watchdog: true  # send systemd WATCHDOG=1 keep-alives when $WATCHDOG_USEC is set (only while the control loop is alive)
   # stop_timeout_s: 2.0  # clean shutdown budget before the log is closed anyway, s
+  # command_socket: null  # Unix socket for operator commands (rpfd ctl: select, reset, estop, release, status); null = $RUNTIME_DIRECTORY/rpfd.sock when systemd sets RUNTIME_DIRECTORY, else no command socket
 
 # sim:  # Simulated world (people, robot, duration): a closed loop through the mock driver.
 #   duration_s: 60.0  # length of the simulated run, s

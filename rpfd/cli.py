@@ -17,6 +17,7 @@ from rpfd.errors import RpfdError
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("rpfd.daemon.cli", "run the daemon on a robot profile (default: the simulated world)"),
+    "ctl": ("rpfd.daemon.ctl", "send a command to the running daemon (select, reset, estop, release, status)"),
     "replay": ("rpfd.daemon.replay", "re-run the pipeline on a recorded MCAP log"),
     "track": ("rpfd.tracking.cli", "track people in an observation file, write estimates"),
     "eval": ("rpfd.evaluation", "score estimates against ground truth (ALE, recall, WLE)"),

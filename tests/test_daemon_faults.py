@@ -76,7 +76,8 @@ def test_disk_full_logging_degrades_driving_continues(tmp_path):
     prof = sim_profile(tmp_path, duration=12.0)
     # free space falls below the guard: images go first, then everything; the robot keeps following
     free = {"mb": 10_000.0}
-    logger = McapLogger(prof.logging, free_bytes=lambda p: free["mb"] * 1e6)
+    # The guard checks every 2 s of wall time on the robot; the virtual-clock sim may finish sooner.
+    logger = McapLogger(prof.logging, free_bytes=lambda p: free["mb"] * 1e6, guard_interval_s=0.05)
 
     async def shrink(loop, d):
         await asyncio.sleep(2.0)

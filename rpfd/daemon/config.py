@@ -92,6 +92,9 @@ class DaemonConfig(Section):
     watchdog: bool = Field(True, description="send systemd WATCHDOG=1 keep-alives when $WATCHDOG_USEC is set "
                            "(only while the control loop is alive)")
     stop_timeout_s: float = Field(2.0, gt=0, description="clean shutdown budget before the log is closed anyway, s")
+    command_socket: str | None = Field(
+        None, description="Unix socket for operator commands (rpfd ctl: select, reset, estop, release, status); "
+        "null = $RUNTIME_DIRECTORY/rpfd.sock when systemd sets RUNTIME_DIRECTORY, else no command socket")
 
 
 def _default_people():

@@ -87,6 +87,7 @@ class Daemon:
         self._frames_idle.set()
         self._record_error: BaseException | None = None
         self._in_flight = 0  # frames taken by the frame task and not yet logged
+        self.commands = None  # the operator command server (rpfd.daemon.commands), when a socket is configured
 
     # -- stopping --------------------------------------------------------------
     def request_stop(self, reason: str, code: int = EXIT_OK) -> None:
@@ -443,6 +444,7 @@ class Daemon:
             tasks += [asyncio.create_task(self._frame_task(loop), name="frames"),
                       asyncio.create_task(self._control_task(loop), name="control"),
                       asyncio.create_task(self._health_task(loop), name="health")]
+            await self._start_commands()
             self.notifier.ready(f"running profile {self.p.name}")
             stop_wait = asyncio.create_task(self._stop.wait(), name="stop")
             done, _ = await asyncio.wait([stop_wait, *tasks], return_when=asyncio.FIRST_COMPLETED)
@@ -458,12 +460,28 @@ class Daemon:
             for t in tasks:
                 t.cancel()
             await asyncio.gather(*tasks, return_exceptions=True)
+            if self.commands is not None:
+                await self.commands.close()
             await self._close(loop)
             for sig in signals:
                 loop.remove_signal_handler(sig)
             sys.setswitchinterval(switch0)
         summ = self.summary(loop.time() - clock0, time.monotonic() - wall0)
         return RunResult(self.exit_code, self.reason, summ, list(self.logger.stats.files) if self.logger else [])
+
+    async def _start_commands(self) -> None:
+        from rpfd.daemon.commands import CommandServer, socket_path
+
+        path = socket_path(self.p.daemon.command_socket)
+        if path is None:
+            return
+        server = CommandServer(self, path)
+        try:
+            await server.start()
+        except OSError as e:  # no operator commands, but the daemon (and its safety) still runs
+            log.error("command socket %s: %s", path, e)
+            return
+        self.commands = server
 
     async def _close(self, loop: asyncio.AbstractEventLoop) -> None:
         from rpfd.control.safety import stop_and_close

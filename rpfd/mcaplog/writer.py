@@ -21,7 +21,6 @@
 from __future__ import annotations
 
 import json
-import os
 import queue
 import shutil
 import threading
@@ -63,8 +62,9 @@ class McapLogger:
     def __init__(self, cfg: LoggingConfig, *, profile_yaml: str = "", metadata: dict[str, str] | None = None,
                  path: str | Path | None = None, blocking: bool = False, queue_max: int = 512,
                  free_bytes: Callable[[Path], int] | None = None, open_file: Callable[[Path], Any] | None = None,
-                 thread_nice: int = LOGGER_NICE, batch_s: float = 0.02) -> None:
+                 thread_nice: int = LOGGER_NICE, batch_s: float = 0.02, guard_interval_s: float = 2.0) -> None:
         self.cfg = cfg
+        self.guard_interval_s = guard_interval_s  # free-space checks cost a syscall: not every message
         self.thread_nice = thread_nice
         self.batch_s = batch_s
         self.profile_yaml = profile_yaml
@@ -262,7 +262,7 @@ class McapLogger:
         self._writer, self._stream, self._channels = None, None, {}
 
     def _guard(self, now: float) -> None:
-        if now - self._last_guard < 2.0:
+        if now - self._last_guard < self.guard_interval_s:
             return
         self._last_guard = now
         try:

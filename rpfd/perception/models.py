@@ -267,13 +267,12 @@ def smoke_movenet(path: Path, threads: int = 2) -> str:
 def smoke_mobilenet(path: Path) -> str:
     """Load the weights with torch (if installed) into our MobileNetV2 and embed one real crop."""
     try:
-        import torch  # noqa: F401
+        import torch
     except ImportError:
         return "torch not installed: weights checked by sha256 only (pip install -e '.[torch]' for the CNN backend)"
     from rpfd.perception.appearance import load_mobilenet
 
     net = load_mobilenet(path)
-    import torch
 
     with torch.no_grad():
         y = net(torch.zeros(1, 3, 128, 64))

@@ -95,7 +95,7 @@ def _nearest_ahead(frame, tracks, state: dict):
                           state="tracking", confidence=1.0)
 
 
-def estimate_frame(frame, tracks, target) -> "EstimateFrame":
+def estimate_frame(frame, tracks, target):
     """One estimate line from the tracks (odom) and the identifier's target (base_link)."""
     from rpfd.io.observations import EstimateFrame, TrackOut
     from rpfd.tracking import track_in_base
