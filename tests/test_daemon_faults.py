@@ -1,12 +1,12 @@
 """Failure paths: the wheels stop on every one of them."""
 
 import asyncio
-import errno
 import math
 import os
 import signal
 import time
 
+from fake_disk import FullDisk
 from daemon_helpers import RecordingMock, StallingSource, run_sim, sim_driver, sim_profile
 
 from rpfd.daemon import clock
@@ -93,27 +93,8 @@ def test_disk_full_logging_degrades_driving_continues(tmp_path):
 def test_enospc_logging_fails_driving_continues(tmp_path):
     prof = sim_profile(tmp_path, duration=10.0)
 
-    class Full:
-        def __init__(self, p):
-            self.f, self.n = open(p, "wb"), 0
-
-        def write(self, b):
-            if self.n + len(b) > 150_000:
-                raise OSError(errno.ENOSPC, "No space left on device")
-            self.n += len(b)
-            return self.f.write(b)
-
-        def tell(self):
-            return self.f.tell()
-
-        def flush(self):
-            self.f.flush()
-
-        def close(self):
-            self.f.close()
-
     prof.logging.chunk_kib = 32
-    logger = McapLogger(prof.logging, open_file=Full, free_bytes=lambda p: 10**12)
+    logger = McapLogger(prof.logging, open_file=lambda p: FullDisk(p, 150_000), free_bytes=lambda p: 10**12)
     res, _ = run_sim(prof, logger=logger)
     assert res.exit_code == 0
     assert logger.stats.dropped_disk > 0 and "No space" in logger.stats.last_error

@@ -1,9 +1,9 @@
 """MCAP writer/reader: round trip, Foxglove schemas, chunked crash tolerance, rotation, disk guard."""
 
-import errno
 
 import numpy as np
 import pytest
+from fake_disk import FullDisk
 
 from rpfd.daemon.config import LoggingConfig
 from rpfd.mcaplog import LogFormatError, LogReader, McapLogger
@@ -138,33 +138,9 @@ def test_disk_guard_degrades_then_stops(tmp_path):
     assert lg3.stats.level == "off" and lg3.stats.messages == 0
 
 
-class _FullDisk:
-    """A file that fails with ENOSPC once `limit` bytes are written (a full disk)."""
-
-    def __init__(self, path, limit):
-        self.f = open(path, "wb")
-        self.limit = limit
-        self.n = 0
-
-    def write(self, b):
-        if self.n + len(b) > self.limit:
-            raise OSError(errno.ENOSPC, "No space left on device")
-        self.n += len(b)
-        return self.f.write(b)
-
-    def tell(self):
-        return self.f.tell()
-
-    def flush(self):
-        self.f.flush()
-
-    def close(self):
-        self.f.close()
-
-
 def test_enospc_mid_write_degrades_without_raising(tmp_path):
     c = LoggingConfig(directory=str(tmp_path), chunk_kib=16)
-    lg = McapLogger(c, open_file=lambda p: _FullDisk(p, 200_000), free_bytes=lambda p: 10**12).start()
+    lg = McapLogger(c, open_file=lambda p: FullDisk(p, 200_000), free_bytes=lambda p: 10**12).start()
     rng = np.random.default_rng(1)
     img = rng.integers(0, 255, (240, 320, 3), dtype=np.uint8)
     for i in range(40):

@@ -27,8 +27,8 @@ from rpfd.geometry import CameraModel
 from rpfd.tracking.association import iou, mahalanobis_costs
 from rpfd.tracking.config import TrackerConfig
 from rpfd.tracking.frames import base_to_odom_xy, odom_to_base_xy, pose_or_identity
-from rpfd.tracking.joints import ANKLE, NECK, JointObservation, extract_all
-from rpfd.tracking.tracker import TrackerBase, TrackState, _frame_image_size
+from rpfd.tracking.joints import ANKLE, NECK, JointObservation
+from rpfd.tracking.tracker import TrackerBase, TrackState
 from rpfd.tracking.ukf import GateTable, GatedUKF, batch_sigma_points, make_spd
 from rpfd.types import FrameObservations, Pose2D, Track
 
@@ -110,12 +110,8 @@ class SingleJointTracker(TrackerBase):
     def update(self, frame: FrameObservations) -> list[Track]:
         dt = self._dt(frame)
         pose = pose_or_identity(frame.odom)
-        size = _frame_image_size(frame, self.camera)
-        amin = self.cfg.association.min_score
-        keep = [i for i, d in enumerate(frame.detections) if float(d.score) >= amin]
-        obs: list[JointObservation | None] = [None] * len(frame.detections)
-        for i, o in zip(keep, extract_all([frame.detections[i] for i in keep], size, self.cfg.joints)):
-            obs[i] = o if o.valid[NECK] else None
+        # The baseline needs the neck: a detection without one is not observed at all.
+        obs = [o if o is not None and o.valid[NECK] else None for o in self._observe(frame)]
         T = len(self.tracks)
         mean = np.zeros((T, 4))
         cov = np.zeros((T, 4, 4))

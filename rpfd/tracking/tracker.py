@@ -134,6 +134,16 @@ class TrackerBase:
         self._fq_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     # -- time -------------------------------------------------------------
+    def _observe(self, frame: FrameObservations) -> list[JointObservation | None]:
+        """Joint observations of the frame's detections, None where the detection score is too low."""
+        size = _frame_image_size(frame, self.camera)
+        amin = self.cfg.association.min_score
+        keep = [i for i, d in enumerate(frame.detections) if float(d.score) >= amin]
+        obs: list[JointObservation | None] = [None] * len(frame.detections)
+        for i, o in zip(keep, extract_all([frame.detections[i] for i in keep], size, self.cfg.joints)):
+            obs[i] = o
+        return obs
+
     def _dt(self, frame: FrameObservations) -> float:
         for i, d in enumerate(frame.detections):
             validate(d, i)
@@ -291,12 +301,7 @@ class VisibleJointTracker(TrackerBase):
     def update(self, frame: FrameObservations) -> list[Track]:
         dt = self._dt(frame)
         pose = pose_or_identity(frame.odom)
-        size = _frame_image_size(frame, self.camera)
-        amin = self.cfg.association.min_score
-        keep = [i for i, d in enumerate(frame.detections) if float(d.score) >= amin]
-        obs: list[JointObservation | None] = [None] * len(frame.detections)
-        for i, o in zip(keep, extract_all([frame.detections[i] for i in keep], size, self.cfg.joints)):
-            obs[i] = o
+        obs = self._observe(frame)
         self.last_obs = obs
         self._predict_all(dt, pose)
 
