@@ -109,7 +109,9 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 # perception:  # Perception: detector backend, model cache and appearance features.
 #   detector: movenet  # detector backend by name: built-in movenet | onnx-topdown, or a plug-in registered under the entry point group rpfd.detectors
 #   models_dir: null  # model cache; None = $RPFD_MODELS_DIR, else $XDG_CACHE_HOME/rpfd/models (~/.cache/rpfd/models)
-#   threads: 2  # ONNX Runtime intra-op threads (one per core is best)
+#   runtime: openvino  # inference runtime of the ONNX models: openvino (measured ~1.4x faster than onnxruntime on MoveNet at f32, same outputs) or onnxruntime
+#   precision: bf16  # openvino inference precision: f32 = the model's own results; bf16 = ~2x faster on CPUs with AMX/AVX512-BF16 (joints move ~1 % of the box height, a few more/fewer weak detections; f32 where the CPU has no bf16)
+#   threads: 2  # inference threads (one per core is best)
 #   spin_threads: false  # let ONNX Runtime's threads busy-wait between ops: a little faster on an idle CPU, much slower (and CPU-hungry) when tracking/control/logging share the cores
 #   min_keypoint_score: 0.2  # joints below this confidence come out as [0, 0, 0] (not seen)
 #   border_margin_px: 4.0  # joints placed outside the image, in the square padding or within this many px of the border come out as [0, 0, 0]: the model guesses there, it does not see

@@ -39,11 +39,9 @@ def _need(fn, *a):
 
 @pytest.fixture(scope="module")
 def default_detector():
-    cfg = PerceptionConfig()
-    m = cfg.movenet
-    return MoveNetDetector(_need(model_path, m.model), input_size=m.input_size, threads=cfg.threads,
-                           min_person_score=m.min_person_score, nms_iou=m.nms_iou,
-                           min_keypoint_score=cfg.min_keypoint_score, border_margin_px=cfg.border_margin_px)
+    """The profile default: input 256 on OpenVINO (bf16 where the CPU has it)."""
+    _need(model_path, "movenet-multipose")
+    return MoveNetDetector.from_config(PerceptionConfig())
 
 
 @pytest.fixture(scope="module")

@@ -26,8 +26,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--warmup", type=int, default=10, help="untimed frames first (default 10)")
     p.add_argument("--sizes", default="640x480,1280x720", help="frame resolutions WxH, comma-separated")
     p.add_argument("--input-size", type=int, default=None, help="MoveNet input size (default: profile, 256)")
-    p.add_argument("--threads", type=int, default=None, help="ONNX Runtime threads (default: profile, 2)")
+    p.add_argument("--threads", type=int, default=None, help="inference threads (default: profile, 2)")
     p.add_argument("--spin", action="store_true", help="let ONNX Runtime threads busy-wait (perception.spin_threads)")
+    p.add_argument("--runtime", choices=("openvino", "onnxruntime"), default=None,
+                   help="inference runtime (default: profile, openvino)")
+    p.add_argument("--precision", choices=("f32", "bf16"), default=None,
+                   help="openvino precision (default: profile)")
     p.add_argument("--appearance", default="hsv,mobilenet",
                    help="appearance backends to time, comma-separated (hsv, mobilenet); '' for none")
     p.add_argument("--identity", action="store_true",
@@ -65,11 +69,16 @@ def run(args: argparse.Namespace) -> int:
         cfg.movenet.input_size = args.input_size
     if args.threads is not None:
         cfg.threads = args.threads
+    if args.runtime is not None:
+        cfg.runtime = args.runtime
+    if args.precision is not None:
+        cfg.precision = args.precision
     if args.spin:
         cfg.spin_threads = True
     rss_start = peak_rss_mb()
     det = create_detector(cfg)
     result: dict = {"detector": cfg.detector, "input_size": cfg.movenet.input_size, "threads": cfg.threads,
+                    "runtime": cfg.runtime, "precision": cfg.precision,
                     "spin_threads": cfg.spin_threads, "load_average_start": os.getloadavg()[0], "cores": os.cpu_count(),
                     "source": "vtest.avi (real frames, resized)", "latency": {}, "appearance": {}}
     sizes = args.sizes.split(",")
@@ -125,7 +134,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
-    print(f"perception bench: detector {result['detector']}, input {result['input_size']}, "
+    print(f"perception bench: detector {result['detector']} ({result['runtime']} {result['precision']}), "
+          f"input {result['input_size']}, "
           f"threads {result['threads']}, {args.frames} frames of {result['source']}; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     for spec, s in result["latency"].items():

@@ -9,6 +9,10 @@ first control command computed on the estimate made from it; it includes percept
     rpfd bench pipeline --only sim --seconds 20
     rpfd bench pipeline --only frames [--log LOG.mcap]   # default: vtest.avi at 640x480
     rpfd bench pipeline --only soak --minutes 10
+
+A scheduling probe runs before and after (``--probe-seconds``): on a shared virtual machine
+the CPU is taken away for tens of milliseconds at random, which sets a floor under p99
+that no change to the pipeline moves; the probe measures that floor in the same run.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rpfd.bench.stats import summarize_ms
+from rpfd.bench.stats import scheduling_probe, summarize_ms
 
 _REPO = Path(__file__).resolve().parents[2]
 
@@ -36,6 +40,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--minutes", type=float, default=10.0, help="soak: simulated minutes (default 10)")
     p.add_argument("--log", help="frames: an rpfd MCAP log with images (default: make one from vtest.avi, 640x480)")
     p.add_argument("--profile", default=str(_REPO / "configs" / "sim.yaml"), help="profile (default configs/sim.yaml)")
+    p.add_argument("--probe-seconds", type=float, default=5.0,
+                   help="machine scheduling probe before and after the runs, seconds each (0: none)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
 
 
@@ -134,7 +140,9 @@ def bench_frames(profile_path: str, seconds: float, log: str | None, tmp: Path) 
             "frame_to_estimate": summarize_ms(d.estimate_latencies),
             "frame_step": summarize_ms(list(perc.durations)) if perc else {}, "frames": res.summary["frames"],
             "dropped": res.summary["frames_dropped"], "wall_s": round(time.monotonic() - t0, 1),
-            "detector": prof.perception.detector}
+            "detector": prof.perception.detector, "runtime": prof.perception.runtime,
+            "precision": prof.perception.precision, "input_size": prof.perception.movenet.input_size,
+            "threads": prof.perception.threads}
 
 
 def bench_soak(profile_path: str, minutes: float, tmp: Path) -> dict:
@@ -179,6 +187,8 @@ def bench_soak(profile_path: str, minutes: float, tmp: Path) -> dict:
 def run(args: argparse.Namespace) -> int:
     parts = args.only or ["sim", "frames", "soak"]
     out: dict = {"load_average": os.getloadavg(), "cpus": os.cpu_count()}
+    if args.probe_seconds > 0:
+        out["probe_before"] = scheduling_probe(args.probe_seconds)
     with tempfile.TemporaryDirectory(prefix="rpfd-bench-") as td:
         tmp = Path(td)
         if "sim" in parts:
@@ -187,6 +197,8 @@ def run(args: argparse.Namespace) -> int:
             out["frames"] = bench_frames(args.profile, args.seconds, args.log, tmp)
         if "soak" in parts:
             out["soak"] = bench_soak(args.profile, args.minutes, tmp)
+    if args.probe_seconds > 0:
+        out["probe_after"] = scheduling_probe(args.probe_seconds)
     out["load_average_end"] = os.getloadavg()
     if args.json:
         print(json.dumps(out, indent=2, default=float))
@@ -197,7 +209,9 @@ def run(args: argparse.Namespace) -> int:
         if name in out:
             r = out[name]
             fc, fe = r["frame_to_command"], r["frame_to_estimate"]
-            label = "sim (real time)" if name == "sim" else "recorded 640x480 frames + real detector"
+            label = "sim (real time)" if name == "sim" else (
+                f"recorded 640x480 frames + real detector ({r['detector']} {r['input_size']} px, {r['runtime']} "
+                f"{r['precision']}, {r['threads']} threads)")
             print(f"  {label}: {r['frames']} frames, {r['dropped']} dropped")
             if fc.get("n"):
                 print(f"    frame->command  p50 {fc['median_ms']:.1f} ms  p95 {fc['p95_ms']:.1f} ms  "
@@ -205,6 +219,12 @@ def run(args: argparse.Namespace) -> int:
             if fe.get("n"):
                 print(f"    frame->estimate p50 {fe['median_ms']:.1f} ms  p95 {fe['p95_ms']:.1f} ms  "
                       f"p99 {fe['p99_ms']:.1f} ms")
+    for key in ("probe_before", "probe_after"):
+        if key in out:
+            pr = out[key]
+            print(f"  machine probe {key[6:]}: a {pr['task_median_ms']:.1f} ms CPU task every 10 ms took up to "
+                  f"{pr['task_max_ms']:.0f} ms (p99 {pr['task_p99_ms']:.1f}); stalls > 10 ms "
+                  f"{pr['stalls_over_10ms_per_s']:.1f}/s, > 30 ms {pr['stalls_over_30ms_per_s']:.1f}/s")
     if "soak" in out:
         s = out["soak"]
         print(f"  soak: {s['sim_minutes']:.0f} simulated min in {s['wall_s']:.0f} s wall; RSS {s['rss_mb_start']:.1f} -> "

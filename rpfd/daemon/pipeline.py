@@ -17,6 +17,7 @@ robot, simulated in the sim world (:mod:`rpfd.daemon.clock`).
 from __future__ import annotations
 
 import asyncio
+import gc
 import logging
 import math
 import signal
@@ -42,6 +43,15 @@ log = logging.getLogger("rpfd.daemon")
 
 EXIT_OK, EXIT_FAILURE, EXIT_DRIVER, EXIT_SOURCE = 0, 1, 3, 4
 SWITCH_INTERVAL_S = 0.001  # GIL hand-over bound while the daemon runs (Python's default: 5 ms)
+
+
+def _freeze_startup_objects() -> None:
+    """Move everything allocated at start-up (modules, models, profile, driver) out of the
+    garbage collector's reach. A full collection holds the GIL and so stops every thread of the
+    frame path: measured 25-35 ms with the ~100k start-up objects scanned, about twice a
+    minute, each one a frame late. Frozen, a full collection scans only what the run allocated."""
+    gc.collect()
+    gc.freeze()
 
 
 @dataclass
@@ -144,6 +154,8 @@ class Daemon:
         await loop.run_in_executor(self._io, driver.connect)
         with_perception = not self.sim and not (p.source.kind == "mcap" and p.source.mcap_from == "detections")
         self.stages = build_stages(p, camera, with_perception=with_perception, driver=driver)
+        if self.stages.perception is not None:
+            await loop.run_in_executor(self._infer, self.stages.perception.warmup, camera.width, camera.height)
         if self.logger is None and p.logging.enabled:
             self.logger = McapLogger(p.logging, profile_yaml=self.profile_text,
                                      metadata={"profile": p.name, "source": p.source.kind})
@@ -435,6 +447,8 @@ class Daemon:
             except BaseException:
                 self._wheels_stop()
                 raise
+            if not self.virtual:
+                _freeze_startup_objects()
             if self.sim:
                 tasks.append(asyncio.create_task(self._world_task(loop), name="world"))
             else:

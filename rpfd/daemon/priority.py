@@ -1,6 +1,6 @@
 """OS priority of the daemon's helper threads: the frame path (inference, tracking, control) first.
 
-On 2 cores the detector's ONNX Runtime threads want both; the MCAP writer (JSON/protobuf
+On 2 cores the detector's inference threads want both; the MCAP writer (JSON/protobuf
 encoding, JPEG encoding of camera frames, zstd chunks) and the source's I/O thread (reading
 and decoding log JPEGs, the next frame of a file) can wait a few milliseconds without any
 frame being later. ``lower_thread_priority(n)`` raises the calling thread's nice value by

@@ -53,6 +53,11 @@ class Detector(ABC):
     def detect(self, image_bgr: np.ndarray) -> list[Detection]:
         """People in one BGR uint8 image, full-frame pixels, best score first."""
 
+    def warmup(self, width: int, height: int) -> None:
+        """Run once on a blank frame of the camera's size, so that the first real frame is not
+        the one that pays for compiling/allocating (OpenVINO compiles per input shape: ~0.3 s)."""
+        self.detect(np.zeros((int(height), int(width), 3), np.uint8))
+
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release sessions/threads; the default has nothing to release."""
 

@@ -14,7 +14,7 @@ from rpfd.config import Section
 
 
 class MoveNetConfig(Section):
-    """MoveNet MultiPose (ONNX Runtime): boxes + COCO-17 joints of up to 6 people in one pass."""
+    """MoveNet MultiPose: boxes + COCO-17 joints of up to 6 people in one pass (on perception.runtime)."""
 
     model: str = Field("movenet-multipose", description="model name in the models dir (see `rpfd models list`)")
     input_size: int = Field(
@@ -76,7 +76,14 @@ class PerceptionConfig(Section):
                                "registered under the entry point group rpfd.detectors")
     models_dir: str | None = Field(
         None, description="model cache; None = $RPFD_MODELS_DIR, else $XDG_CACHE_HOME/rpfd/models (~/.cache/rpfd/models)")
-    threads: int = Field(2, ge=1, le=64, description="ONNX Runtime intra-op threads (one per core is best)")
+    runtime: Literal["openvino", "onnxruntime"] = Field(
+        "openvino", description="inference runtime of the ONNX models: openvino (measured ~1.4x faster than "
+                                "onnxruntime on MoveNet at f32, same outputs) or onnxruntime")
+    precision: Literal["f32", "bf16"] = Field(
+        "bf16", description="openvino inference precision: f32 = the model's own results; bf16 = ~2x faster on "
+                           "CPUs with AMX/AVX512-BF16 (joints move ~1 % of the box height, a few more/fewer "
+                           "weak detections; f32 where the CPU has no bf16)")
+    threads: int = Field(2, ge=1, le=64, description="inference threads (one per core is best)")
     spin_threads: bool = Field(
         False, description="let ONNX Runtime's threads busy-wait between ops: a little faster on an idle CPU, "
                            "much slower (and CPU-hungry) when tracking/control/logging share the cores")

@@ -120,16 +120,23 @@ def model_path(name: str, configured: str | os.PathLike | None = None) -> Path:
     return p
 
 
-def open_onnx(path: str | os.PathLike, threads: int = 2, spin: bool = False):
-    """An ONNX Runtime CPU session; a truncated/wrong file is a ModelError naming it.
+def open_onnx(path: str | os.PathLike, threads: int = 2, spin: bool = False, runtime: str = "onnxruntime",
+              precision: str = "f32"):
+    """An inference session on the CPU; a missing/truncated/wrong file is a ModelError naming it.
 
-    ``spin=False`` stops the intra-op threads busy-waiting: measured under a shared CPU
-    (load ~4 on 2 cores) 59 ms instead of 88 ms per MoveNet-256 inference, and less CPU burnt."""
-    import onnxruntime as ort
-
+    ``runtime``: ``onnxruntime`` or ``openvino`` (:class:`rpfd.perception.runtime.OpenVinoSession`,
+    same API; ``precision`` applies to it). ``spin=False`` stops ONNX Runtime's intra-op threads
+    busy-waiting: measured under a shared CPU (load ~4 on 2 cores) 59 ms instead of 88 ms per
+    MoveNet-256 inference, and less CPU burnt."""
     p = Path(path)
     if not p.is_file():
         raise ModelError(f"{p}: model file not found")
+    if runtime == "openvino":
+        return _open_openvino(p, threads, precision)
+    if runtime != "onnxruntime":
+        raise ModelError(f"perception.runtime: unknown runtime '{runtime}' (onnxruntime | openvino)")
+    import onnxruntime as ort
+
     so = ort.SessionOptions()
     so.intra_op_num_threads = int(threads)
     so.inter_op_num_threads = 1
@@ -139,8 +146,27 @@ def open_onnx(path: str | os.PathLike, threads: int = 2, spin: bool = False):
     try:
         return ort.InferenceSession(str(p), so, providers=["CPUExecutionProvider"])
     except Exception as e:  # ORT raises its own Fail/InvalidProtobuf/... types
-        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise ModelError(f"{p}: not a loadable ONNX model ({msg}); re-fetch with `rpfd models fetch --force`") from None
+        raise ModelError(f"{p}: not a loadable ONNX model ({_first_line(e)}); "
+                         "re-fetch with `rpfd models fetch --force`") from None
+
+
+def _open_openvino(p: Path, threads: int, precision: str):
+    try:
+        from rpfd.perception.runtime import OpenVinoSession
+
+        import openvino  # noqa: F401  (the check that it is installed)
+    except ImportError:
+        raise ModelError("perception.runtime: openvino is not installed (`pip install openvino`, "
+                         "scripts/setup.sh does), or set perception.runtime: onnxruntime") from None
+    try:
+        return OpenVinoSession(p, threads, precision)
+    except Exception as e:  # OpenVINO raises RuntimeError with a long multi-line text
+        raise ModelError(f"{p}: not a loadable ONNX model for OpenVINO ({_first_line(e)}); "
+                         "re-fetch with `rpfd models fetch --force`") from None
+
+
+def _first_line(e: BaseException) -> str:
+    return str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
 
 
 # -- helpers ------------------------------------------------------------------------

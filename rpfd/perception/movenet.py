@@ -1,4 +1,4 @@
-"""``movenet`` backend: MoveNet MultiPose Lightning on ONNX Runtime (the default detector).
+"""``movenet`` backend: MoveNet MultiPose Lightning on OpenVINO or ONNX Runtime (the default detector).
 
 One pass gives up to 6 people. The frame (W x H) is padded at the right/bottom to
 an m x m square, m = max(W, H), so that the aspect ratio is kept and the
@@ -31,11 +31,11 @@ class MoveNetDetector(Detector):
 
     def __init__(self, model_file, *, input_size: int = 256, threads: int = 2, min_person_score: float = 0.15,
                  nms_iou: float = 0.6, min_keypoint_score: float = 0.2, border_margin_px: float = 4.0,
-                 spin: bool = False):
+                 spin: bool = False, runtime: str = "onnxruntime", precision: str = "f32"):
         if input_size % 32:
             raise ValueError(f"input_size must be a multiple of 32, got {input_size}")
         self.model_file = str(model_file)
-        self.session = open_onnx(model_file, threads, spin)
+        self.session = open_onnx(model_file, threads, spin, runtime, precision)
         inp = self.session.get_inputs()[0]
         out = self.session.get_outputs()[0]
         if inp.type != "tensor(int32)" or len(inp.shape) != 4 or out.shape[-1:] != [56]:
@@ -55,7 +55,7 @@ class MoveNetDetector(Detector):
         return cls(model_path(m.model, cfg.models_dir), input_size=m.input_size, threads=cfg.threads,
                    min_person_score=m.min_person_score, nms_iou=m.nms_iou,
                    min_keypoint_score=cfg.min_keypoint_score, border_margin_px=cfg.border_margin_px,
-                   spin=cfg.spin_threads)
+                   spin=cfg.spin_threads, runtime=cfg.runtime, precision=cfg.precision)
 
     def preprocess(self, image_bgr: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
         """Frame -> int32 RGB [1, S, S, 3] and the (x, y) factors mapping normalised outputs to pixels.

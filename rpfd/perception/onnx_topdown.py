@@ -85,11 +85,12 @@ class TopDownDetector(Detector):
     name = "onnx-topdown"
 
     def __init__(self, detector_model, pose_model, cfg: TopDownConfig | None = None, *, threads: int = 2,
-                 min_keypoint_score: float = 0.2, border_margin_px: float = 4.0, spin: bool = False):
+                 min_keypoint_score: float = 0.2, border_margin_px: float = 4.0, spin: bool = False,
+                 runtime: str = "onnxruntime", precision: str = "f32"):
         self.cfg = cfg or TopDownConfig()
         self.min_keypoint_score, self.border_margin_px = float(min_keypoint_score), float(border_margin_px)
-        self.det = open_onnx(detector_model, threads, spin)
-        self.pose = open_onnx(pose_model, threads, spin)
+        self.det = open_onnx(detector_model, threads, spin, runtime, precision)
+        self.pose = open_onnx(pose_model, threads, spin, runtime, precision)
         self.det_path, self.pose_path = str(detector_model), str(pose_model)
         di = self.det.get_inputs()[0]
         self.det_input_name = di.name
@@ -128,7 +129,7 @@ class TopDownDetector(Detector):
 
         return cls(resolve(t.detector_model), resolve(t.pose_model), t, threads=cfg.threads,
                    min_keypoint_score=cfg.min_keypoint_score, border_margin_px=cfg.border_margin_px,
-                   spin=cfg.spin_threads)
+                   spin=cfg.spin_threads, runtime=cfg.runtime, precision=cfg.precision)
 
     # -- stage 1 ---------------------------------------------------------------
     def detect_people(self, image_bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -34,6 +34,10 @@ class Perception:
         h, w = image_bgr.shape[:2]
         return FrameObservations(t=float(t), detections=dets, image_size=(int(w), int(h)))
 
+    def warmup(self, width: int, height: int) -> None:
+        """One blank frame through the detector (and nothing else): compiles and allocates before the first real one."""
+        self.detector.warmup(width, height)
+
     def close(self) -> None:
         self.detector.close()
 
