@@ -122,3 +122,33 @@ def test_movenet_same_people_on_both_runtimes():
             assert seen.sum() >= (a.keypoints[:, 2] > 0).sum() - 1, precision
             err = np.linalg.norm(a.keypoints[seen, :2] - b.keypoints[seen, :2], axis=1)
             assert err.max() <= max(tol_frac * h, 1e-3), (precision, err.max())
+
+
+def test_openvino_makes_no_network_call(conv_model):
+    """OpenVINO's usage telemetry (a Google Analytics event at ``import openvino``) never loads."""
+    import subprocess
+    import textwrap
+
+    code = textwrap.dedent(f"""
+        import socket, sys
+        calls = []
+        real_gai, real_connect = socket.getaddrinfo, socket.socket.connect
+        def gai(host, *a, **k):
+            calls.append(("getaddrinfo", host))
+            raise OSError("no network in this test")
+        def connect(self, addr):
+            if self.family != socket.AF_UNIX:
+                calls.append(("connect", addr))
+                raise OSError("no network in this test")
+            return real_connect(self, addr)
+        socket.getaddrinfo, socket.socket.connect = gai, connect
+        import numpy as np
+        from rpfd.perception.models import open_onnx
+        s = open_onnx({str(conv_model)!r}, threads=1, runtime="openvino")
+        s.run(None, {{"image": np.zeros((1, 8, 8, 3), np.int32)}})
+        import openvino.tools.ovc.telemetry_utils as tu
+        print(calls, sys.modules.get("openvino_telemetry"), tu.tm.__name__)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["[]", "None", "openvino.tools.ovc.telemetry_stub"], out.stdout

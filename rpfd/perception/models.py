@@ -152,7 +152,7 @@ def open_onnx(path: str | os.PathLike, threads: int = 2, spin: bool = False, run
 
 def _open_openvino(p: Path, threads: int, precision: str):
     try:
-        from rpfd.perception.runtime import OpenVinoSession
+        from rpfd.perception.runtime import OpenVinoSession  # first: it keeps OpenVINO's telemetry from loading
 
         import openvino  # noqa: F401  (the check that it is installed)
     except ImportError:

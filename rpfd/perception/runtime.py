@@ -17,11 +17,18 @@ given (MoveNet: once per ``input_size``; a few hundred ms, at the first frame).
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+# ``import openvino`` loads its model-conversion tools, which send a usage event to Google
+# Analytics when the openvino-telemetry package is importable (it is installed with openvino,
+# and collecting is on by default). A robot daemon makes no network calls of its own accord:
+# with the package blocked, OpenVINO falls back to its built-in no-op telemetry stub.
+sys.modules.setdefault("openvino_telemetry", None)  # type: ignore[assignment]
 
 # OpenVINO element type names -> ONNX Runtime's type strings (what the detectors check)
 _OV_TYPES = {"i32": "tensor(int32)", "i64": "tensor(int64)", "f32": "tensor(float)", "f16": "tensor(float16)",
