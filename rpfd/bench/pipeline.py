@@ -133,16 +133,26 @@ def bench_frames(profile_path: str, seconds: float, log: str | None, tmp: Path) 
     prof.logging.directory = str(tmp / "frames-out")
     prof.daemon.duration_s = seconds + 5.0
     d = Daemon(prof, driver=MockDriver(DriverConfig(name="mock")), install_signals=False)
+    rss: list[float] = []
+
+    async def sampler(loop):  # RSS with the real detector loaded, every 2 s
+        while True:
+            rss.append(_rss_mb())
+            await asyncio.sleep(2.0)
+
     t0 = time.monotonic()
-    res = _run(d, virtual=False)
+    res = _run(d, virtual=False, sampler=sampler)
     perc = d.health.stages.get("frames")
+    warm = rss[len(rss) // 10:] if len(rss) >= 10 else rss  # after the first tenth (model, caches, first file)
     return {"log": str(path), "frame_to_command": summarize_ms(d.control.latencies),
             "frame_to_estimate": summarize_ms(d.estimate_latencies),
             "frame_step": summarize_ms(list(perc.durations)) if perc else {}, "frames": res.summary["frames"],
             "dropped": res.summary["frames_dropped"], "wall_s": round(time.monotonic() - t0, 1),
             "detector": prof.perception.detector, "runtime": prof.perception.runtime,
             "precision": prof.perception.precision, "input_size": prof.perception.movenet.input_size,
-            "threads": prof.perception.threads}
+            "threads": prof.perception.threads,
+            "rss_mb_start": warm[0] if warm else None, "rss_mb_end": warm[-1] if warm else None,
+            "rss_mb_max": max(warm) if warm else None}
 
 
 def bench_soak(profile_path: str, minutes: float, tmp: Path) -> dict:
@@ -219,6 +229,9 @@ def run(args: argparse.Namespace) -> int:
             if fe.get("n"):
                 print(f"    frame->estimate p50 {fe['median_ms']:.1f} ms  p95 {fe['p95_ms']:.1f} ms  "
                       f"p99 {fe['p99_ms']:.1f} ms")
+            if r.get("rss_mb_start"):
+                print(f"    RSS {r['rss_mb_start']:.1f} -> {r['rss_mb_end']:.1f} MB (max {r['rss_mb_max']:.1f}) "
+                      f"after the first tenth of the run")
     for key in ("probe_before", "probe_after"):
         if key in out:
             pr = out[key]

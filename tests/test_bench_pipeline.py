@@ -1,0 +1,36 @@
+"""`rpfd bench pipeline` runs end to end and reports what it claims (figures are not asserted: timings
+belong to benchmarks, not tests)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from rpfd.bench.stats import scheduling_probe
+
+
+def test_scheduling_probe_reports_its_task():
+    r = scheduling_probe(0.3, work_ms=1.0, period_ms=5.0)
+    assert r["n"] >= 10
+    assert 0 < r["task_median_ms"] <= r["task_p99_ms"] <= r["task_max_ms"]
+    assert r["stalls_over_30ms_per_s"] <= r["stalls_over_10ms_per_s"]
+
+
+@pytest.mark.slow
+@pytest.mark.realdata
+def test_bench_pipeline_frames_json():
+    out = subprocess.run([sys.executable, "-m", "rpfd", "bench", "pipeline", "--only", "frames", "--seconds", "3",
+                          "--probe-seconds", "0.5", "--json"], capture_output=True, text=True, timeout=240)
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    f = d["frames"]
+    assert (f["runtime"], f["precision"], f["input_size"]) == ("openvino", "bf16", 256)
+    assert f["frames"] >= 25 and f["frame_to_command"]["n"] >= 20  # 10 fps log, the first frames may be dropped
+    fc = f["frame_to_command"]
+    assert 0 < fc["median_ms"] <= fc["p95_ms"] <= fc["p99_ms"]
+    assert 50 < f["rss_mb_start"] <= f["rss_mb_max"] and f["rss_mb_end"] <= f["rss_mb_max"]
+    for k in ("probe_before", "probe_after"):
+        assert d[k]["n"] > 0
