@@ -34,3 +34,16 @@ def test_bench_pipeline_frames_json():
     assert 50 < f["rss_mb_start"] <= f["rss_mb_max"] and f["rss_mb_end"] <= f["rss_mb_max"]
     for k in ("probe_before", "probe_after"):
         assert d[k]["n"] > 0
+
+
+@pytest.mark.slow
+@pytest.mark.realdata
+def test_size_recall_people_tall_in_the_input_are_found():
+    from rpfd.bench.perception import size_recall
+    from rpfd.perception.config import PerceptionConfig
+
+    rows = size_recall(PerceptionConfig(), [256], every=50, zooms=(1.0, 2.0, 3.0))
+    assert rows and all(0.0 <= r["recall"] <= 1.0 and r["input_size"] == 256 for r in rows)
+    tall = [r for r in rows if r["height_px"][0] >= 40]
+    found, people = sum(r["found"] for r in tall), sum(r["people"] for r in tall)
+    assert people >= 30 and found / people >= 0.9  # the docs' table: >= 0.97 from 40 px

@@ -37,6 +37,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--identity", action="store_true",
                    help="also measure nearest-appearance identity agreement on all of vtest.avi (slow, ~1 min)")
     p.add_argument("--profile", help="robot profile YAML (perception section)")
+    p.add_argument("--size-recall", metavar="SIZES",
+                   help="instead of timing: recall by the person's height in the network input, for these "
+                        "input sizes (comma-separated, e.g. 192,256), on zoomed vtest.avi crops")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
 
 
@@ -77,6 +80,8 @@ def run(args: argparse.Namespace) -> int:
         cfg.spin_threads = True
     rss_start = peak_rss_mb()
     det = create_detector(cfg)
+    if args.size_recall:
+        return _print_size_recall(cfg, [int(x) for x in args.size_recall.split(",") if x], args.json)
     result: dict = {"detector": cfg.detector, "input_size": cfg.movenet.input_size, "threads": cfg.threads,
                     "runtime": cfg.runtime, "precision": cfg.precision,
                     "spin_threads": cfg.spin_threads, "load_average_start": os.getloadavg()[0], "cores": os.cpu_count(),
@@ -184,3 +189,85 @@ def identity_agreement(cfg, backends: list[str], max_frames: int | None = None) 
             r["backend"] = name
             rows.append(r)
     return rows
+
+
+SIZE_BINS_PX = (0, 20, 30, 40, 50, 80, 10_000)  # person height in the network input, px
+
+
+def size_recall(cfg, sizes: list[int], every: int = 20, zooms=(1.0, 1.5, 2.0, 2.5, 3.0)) -> list[dict]:
+    """Recall of the movenet detector by the person's height *in the network input*, per input size.
+
+    Reference people: the 512-input detections (score >= 0.3) of vtest.avi frames (every
+    ``every``-th, 640x480). Each frame is also cut to a window 1/z of its size (3 x 2 positions)
+    and zoomed back to 640x480, which makes the same people z times taller; a reference person
+    wholly inside the window counts as found when a detection overlaps its zoomed box by
+    IoU >= 0.4. Height in the network input = box height x z x S / 640.
+    """
+    from rpfd.perception.data import data_path
+    from rpfd.perception.models import model_path
+    from rpfd.perception.movenet import MoveNetDetector
+
+    model = model_path(cfg.movenet.model, cfg.models_dir)
+    kw = dict(threads=cfg.threads, runtime=cfg.runtime, precision=cfg.precision,
+              min_person_score=cfg.movenet.min_person_score, nms_iou=cfg.movenet.nms_iou)
+    ref = MoveNetDetector(model, input_size=512, **kw)
+    dets = {s: MoveNetDetector(model, input_size=s, **kw) for s in sizes}
+    hits: dict[tuple[int, int], list[int]] = {}  # (size, bin) -> [found, total]
+    cap = cv2.VideoCapture(str(data_path("vtest.avi")))
+    k = 0
+    while True:
+        ok, img = cap.read()
+        if not ok:
+            break
+        k += 1
+        if (k - 1) % every:
+            continue
+        frame = cv2.resize(img, (640, 480), interpolation=cv2.INTER_AREA)
+        people = [d.box for d in ref.detect(frame) if d.score >= 0.3]
+        for z in zooms:
+            cw, ch = int(640 / z), int(480 / z)
+            xs = np.linspace(0, 640 - cw, 3).astype(int) if z > 1 else [0]
+            ys = np.linspace(0, 480 - ch, 2).astype(int) if z > 1 else [0]
+            for x0 in xs:
+                for y0 in ys:
+                    inside = [np.array([(b[0] - x0) * z, (b[1] - y0) * z, (b[2] - x0) * z, (b[3] - y0) * z])
+                              for b in people
+                              if b[0] >= x0 + 4 and b[1] >= y0 + 4 and b[2] <= x0 + cw - 4 and b[3] <= y0 + ch - 4]
+                    if not inside:
+                        continue
+                    crop = cv2.resize(frame[y0:y0 + ch, x0:x0 + cw], (640, 480), interpolation=cv2.INTER_LINEAR)
+                    for s, det in dets.items():
+                        found = [d.box for d in det.detect(crop)]
+                        for b in inside:
+                            h_in = (b[3] - b[1]) * s / 640.0
+                            j = int(np.searchsorted(SIZE_BINS_PX, h_in, side="right")) - 1
+                            cell = hits.setdefault((s, j), [0, 0])
+                            cell[0] += int(any(_iou(b, f) >= 0.4 for f in found))
+                            cell[1] += 1
+    cap.release()
+    rows = []
+    for (s, j), (f, n) in sorted(hits.items()):
+        rows.append({"input_size": s, "height_px": [SIZE_BINS_PX[j], SIZE_BINS_PX[j + 1]], "found": f, "people": n,
+                     "recall": f / n})
+    return rows
+
+
+def _iou(a, b) -> float:
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+def _print_size_recall(cfg, sizes: list[int], as_json: bool) -> int:
+    rows = size_recall(cfg, sizes)
+    if as_json:
+        print(json.dumps({"runtime": cfg.runtime, "precision": cfg.precision, "rows": rows}, indent=2))
+        return 0
+    print(f"recall by person height in the network input ({cfg.runtime} {cfg.precision}; reference: input 512)")
+    for r in rows:
+        lo, hi = r["height_px"]
+        band = f"{lo}-{hi} px" if hi < 10_000 else f">= {lo} px"
+        print(f"  input {r['input_size']:>3}  {band:>10}: {r['recall']:.2f}  ({r['found']} of {r['people']})")
+    return 0
