@@ -203,6 +203,7 @@ def size_recall(cfg, sizes: list[int], every: int = 20, zooms=(1.0, 1.5, 2.0, 2.
     wholly inside the window counts as found when a detection overlaps its zoomed box by
     IoU >= 0.4. Height in the network input = box height x z x S / 640.
     """
+    from rpfd.perception.appearance_eval import iou_matrix
     from rpfd.perception.data import data_path
     from rpfd.perception.models import model_path
     from rpfd.perception.movenet import MoveNetDetector
@@ -237,12 +238,13 @@ def size_recall(cfg, sizes: list[int], every: int = 20, zooms=(1.0, 1.5, 2.0, 2.
                         continue
                     crop = cv2.resize(frame[y0:y0 + ch, x0:x0 + cw], (640, 480), interpolation=cv2.INTER_LINEAR)
                     for s, det in dets.items():
-                        found = [d.box for d in det.detect(crop)]
-                        for b in inside:
+                        best = iou_matrix(np.array(inside), np.array([d.box for d in det.detect(crop)]).reshape(-1, 4))
+                        best = best.max(axis=1) if best.shape[1] else np.zeros(len(inside))
+                        for b, iou in zip(inside, best):
                             h_in = (b[3] - b[1]) * s / 640.0
                             j = int(np.searchsorted(SIZE_BINS_PX, h_in, side="right")) - 1
                             cell = hits.setdefault((s, j), [0, 0])
-                            cell[0] += int(any(_iou(b, f) >= 0.4 for f in found))
+                            cell[0] += int(iou >= 0.4)
                             cell[1] += 1
     cap.release()
     rows = []
@@ -250,14 +252,6 @@ def size_recall(cfg, sizes: list[int], every: int = 20, zooms=(1.0, 1.5, 2.0, 2.
         rows.append({"input_size": s, "height_px": [SIZE_BINS_PX[j], SIZE_BINS_PX[j + 1]], "found": f, "people": n,
                      "recall": f / n})
     return rows
-
-
-def _iou(a, b) -> float:
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
 
 
 def _print_size_recall(cfg, sizes: list[int], as_json: bool) -> int:
