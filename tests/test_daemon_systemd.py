@@ -29,6 +29,8 @@ def test_unit_keys():
     assert "DeviceAllow=char-usb_device rw" in text and "DeviceAllow=/dev/ttycan0 rw" in text
     assert u["Install"]["WantedBy"] == "multi-user.target"
     assert "u rpfd" in (SYSTEMD / "rpfd.sysusers.conf").read_text()
+    # OpenVINO's CPU plug-in JIT-compiles kernels: W+X memory must stay allowed
+    assert s.get("MemoryDenyWriteExecute", "no") == "no"
 
 
 def test_systemd_analyze_verify(tmp_path):
