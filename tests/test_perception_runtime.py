@@ -152,3 +152,34 @@ def test_openvino_makes_no_network_call(conv_model):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["[]", "None", "openvino.tools.ovc.telemetry_stub"], out.stdout
+
+
+def test_signals_still_delivered_after_sessions_released_out_of_order(conv_model):
+    """Two sessions released in creation order (not LIFO), then a signal: the process must take it.
+
+    Each OpenVINO Core restores, when destroyed, the alternate signal stack it found; released
+    out of order that left a freed one and the next SIGTERM crashed the daemon (SIGSEGV).
+    """
+    import subprocess
+    import textwrap
+
+    code = textwrap.dedent(f"""
+        import faulthandler, gc, os, signal
+        import numpy as np
+        from rpfd.perception.models import open_onnx
+        faulthandler.enable()  # as under pytest: an alternate signal stack is in place first
+        x = np.zeros((1, 8, 8, 3), np.int32)
+        a = open_onnx({str(conv_model)!r}, threads=1, runtime="openvino")
+        a.run(None, {{"image": x}})
+        b = open_onnx({str(conv_model)!r}, threads=1, runtime="openvino")
+        b.run(None, {{"image": x}})
+        del a; gc.collect()
+        del b; gc.collect()
+        got = []
+        signal.signal(signal.SIGTERM, lambda *_: got.append(1))
+        os.kill(os.getpid(), signal.SIGTERM)
+        print("signal taken", len(got))
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, (out.returncode, out.stderr[-500:])
+    assert out.stdout.strip() == "signal taken 1"

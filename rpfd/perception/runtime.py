@@ -35,6 +35,26 @@ _OV_TYPES = {"i32": "tensor(int32)", "i64": "tensor(int64)", "f32": "tensor(floa
              "u8": "tensor(uint8)", "i8": "tensor(int8)", "boolean": "tensor(bool)"}
 
 
+_CORE = None
+
+
+def shared_core():
+    """The process's one OpenVINO Core, never released.
+
+    OpenVINO's CPU plug-in installs its own alternate signal stack on the calling thread when
+    it first compiles a model, and each Core puts the previous one back when it is destroyed.
+    With two Cores released out of order the main thread is left with a freed signal stack,
+    and the next signal (SIGTERM: the daemon's stop) kills the process with SIGSEGV - seen in
+    the test suite. One Core for the whole process sets it once, and it stays valid.
+    """
+    global _CORE
+    if _CORE is None:
+        import openvino as ov
+
+        _CORE = ov.Core()
+    return _CORE
+
+
 @dataclass(frozen=True)
 class TensorInfo:
     name: str
@@ -51,13 +71,8 @@ class OpenVinoSession:
     """
 
     def __init__(self, path: str | Path, threads: int = 2, precision: str = "f32") -> None:
-        import openvino as ov  # imported here: only profiles that ask for it need it
-
         self.path = Path(path)
-        from openvino.frontend import FrontEndManager
-
-        self._core = ov.Core()
-        self._frontends = FrontEndManager()
+        self._core = shared_core()
         self._model = self._read()
         self.precision = precision
         if precision == "bf16" and "BF16" not in self._core.get_property("CPU", "OPTIMIZATION_CAPABILITIES"):
@@ -73,13 +88,14 @@ class OpenVinoSession:
         }
         self._inputs = [self._info(p) for p in self._model.inputs]
         self._outputs = [self._info(p) for p in self._model.outputs]
-        self._compiled: dict[tuple, Any] = {}  # input shapes -> infer request
+        self._compiled: dict[tuple, tuple[Any, Any]] = {}  # input shapes -> (compiled model, its infer request)
 
     def _read(self):
-        """The file through OpenVINO's ONNX front end only (``read_model`` would go on to try other
-        formats on a broken file, each printing its own parse error)."""
-        fe = self._frontends.load_by_framework("onnx")
-        return fe.convert(fe.load(str(self.path)))
+        # Core.read_model, not a FrontEndManager of our own: a model made by a front end must not
+        # outlive the front end's library (openvinotoolkit/openvino#18388; here an intermittent
+        # segfault when the session was collected). On a broken file OpenVINO tries its other
+        # front ends too, and one of them prints its own parse error to stderr before ours.
+        return self._core.read_model(str(self.path))
 
     @staticmethod
     def _info(port) -> TensorInfo:
@@ -97,14 +113,14 @@ class OpenVinoSession:
 
     def _request(self, arrays: list[np.ndarray]):
         key = tuple(a.shape for a in arrays)
-        req = self._compiled.get(key)
-        if req is None:
+        entry = self._compiled.get(key)
+        if entry is None:
             model = self._read()  # a fresh copy: reshape() changes the model in place
             model.reshape({port: list(a.shape) for port, a in zip(model.inputs, arrays)})
             compiled = self._core.compile_model(model, "CPU", self._config)
-            req = compiled.create_infer_request()
-            self._compiled[key] = req
-        return req
+            entry = (compiled, compiled.create_infer_request())  # the request never outlives its model
+            self._compiled[key] = entry
+        return entry[1]
 
     def run(self, output_names, feed: dict[str, np.ndarray]) -> list[np.ndarray]:
         """ONNX Runtime's ``run``: ``output_names`` None = all outputs; ``feed`` by input name."""
