@@ -34,3 +34,40 @@ def test_recorded_frames_through_the_real_detector(tmp_path):
     assert r.check().per_topic["/camera/image"] == 40
     s = replay(res.log_files[0], tmp_path / "rep.mcap", source="frames")
     assert s["frames"] == 40
+
+
+@pytest.mark.slow
+def test_sigterm_with_the_real_detector_running_stops_the_wheels(tmp_path):
+    """SIGTERM while the detector (OpenVINO, the default) runs on real frames in real time: the wheels
+    are stopped within 100 ms, the daemon exits 0 and the log is complete."""
+    import asyncio
+    import os
+    import signal
+    import time
+
+    from daemon_helpers import RecordingMock
+
+    log = make_frames_log(tmp_path / "frames.mcap", seconds=20.0)
+    prof = load_profile(None)
+    prof.source = SourceConfig(kind="mcap", path=str(log), mcap_from="frames", realtime=True)
+    prof.logging.directory = str(tmp_path / "out")
+    drv = RecordingMock(DriverConfig(name="mock"))
+    sent = {}
+
+    async def main():
+        d = Daemon(prof, driver=drv, install_signals=True)
+
+        async def kill():
+            await asyncio.sleep(3.0)
+            sent["t"] = time.monotonic()
+            os.kill(os.getpid(), signal.SIGTERM)
+
+        asyncio.get_running_loop().create_task(kill())
+        return await d.run()
+
+    res = clock.run(main())
+    assert res.exit_code == 0 and "SIGTERM" in res.reason
+    assert res.summary["frames"] >= 5  # the detector was running (start-up takes ~1 s of the 3)
+    stops = [c[0] for c in drv.calls if c[1] == "stop" and c[0] >= sent["t"]]
+    assert stops and stops[0] - sent["t"] < 0.1
+    assert LogReader(res.log_files[0]).check().complete
