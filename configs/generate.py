@@ -17,6 +17,24 @@ Every key of the profile is listed: keys set here are live, the others are comme
 with their default (uncomment to change). Each key's meaning follows it; `rpfd profile --doc`
 prints the same. Validate with `rpfd profile configs/{name}.yaml`.
 """
+
+
+def dingo(model: str, camera_x: float, **extra) -> dict:
+    """A Dingo robot profile: RealSense D435 at 1280x720, the Pumas over SocketCAN, logs in /var/lib/rpfd."""
+    return {
+        "name": model,
+        "camera": {"width": 1280, "height": 720, "fx": 910.0, "fy": 910.0, "cx": 640.0, "cy": 360.0,
+                   "position": [camera_x, 0.0, 0.19], "pitch_deg": -17.5},
+        "source": {"kind": "realsense", "realsense": {"width": 1280, "height": 720, "fps": 30,
+                                                       "use_device_intrinsics": True}},
+        "driver": {"name": "dingo", "model": model, "can": {"interface": "socketcan", "channel": "vcan0"}},
+        **extra,
+        "logging": {"directory": "/var/lib/rpfd/logs", "prefix": model, "image_every": 2,
+                    "rotate_mb": 1024.0, "min_free_mb": 2000.0, "keep_files": 20, "jpeg_quality": 70},
+        "daemon": {"control_hz": 30.0, "on_driver_error": "exit", "watchdog": True},
+    }
+
+
 profiles = {
  "sim": ({
     "name": "sim",
@@ -33,34 +51,13 @@ mock driver, the camera the harness's simulated pose detector (perception is byp
 Runs on a simulated clock, faster than real time (`rpfd run --realtime` for wall-clock speed),
 writes an MCAP log to logs/ and prints the summary (distance error, lost time, identity
 switches, minimum distance)."""),
- "dingo-d": ({
-    "name": "dingo-d",
-    "camera": {"width": 1280, "height": 720, "fx": 910.0, "fy": 910.0, "cx": 640.0, "cy": 360.0,
-               "position": [0.2, 0.0, 0.19], "pitch_deg": -17.5},
-    "source": {"kind": "realsense", "realsense": {"width": 1280, "height": 720, "fps": 30,
-                                                   "use_device_intrinsics": True}},
-    "driver": {"name": "dingo", "model": "dingo-d", "can": {"interface": "socketcan", "channel": "vcan0"}},
-    "logging": {"directory": "/var/lib/rpfd/logs", "prefix": "dingo-d", "image_every": 2,
-                "rotate_mb": 1024.0, "min_free_mb": 2000.0, "keep_files": 20, "jpeg_quality": 70},
-    "daemon": {"control_hz": 30.0, "on_driver_error": "exit", "watchdog": True},
- }, """rpfd profile: Clearpath Dingo-D (differential) with an Intel RealSense D435 colour camera.
+ "dingo-d": (dingo("dingo-d", camera_x=0.2), """rpfd profile: Clearpath Dingo-D (differential) with an Intel RealSense D435 colour camera.
 
 Used by the systemd service (systemd/rpfd.service runs `rpfd run --profile /etc/rpfd/profile.yaml`,
 a copy of this file). The camera intrinsics below are overwritten by the device's own
 (source.realsense.use_device_intrinsics); its pose must be measured on your robot. The Pumas
 are reached over SocketCAN vcan0 (the MCU's SLCAN tunnel, REFERENCE.md section 6)."""),
- "dingo-o": ({
-    "name": "dingo-o",
-    "camera": {"width": 1280, "height": 720, "fx": 910.0, "fy": 910.0, "cx": 640.0, "cy": 360.0,
-               "position": [0.25, 0.0, 0.19], "pitch_deg": -17.5},
-    "source": {"kind": "realsense", "realsense": {"width": 1280, "height": 720, "fps": 30,
-                                                   "use_device_intrinsics": True}},
-    "driver": {"name": "dingo", "model": "dingo-o", "can": {"interface": "socketcan", "channel": "vcan0"}},
-    "safety": {"holonomic_lateral": True},
-    "logging": {"directory": "/var/lib/rpfd/logs", "prefix": "dingo-o", "image_every": 2,
-                "rotate_mb": 1024.0, "min_free_mb": 2000.0, "keep_files": 20, "jpeg_quality": 70},
-    "daemon": {"control_hz": 30.0, "on_driver_error": "exit", "watchdog": True},
- }, """rpfd profile: Clearpath Dingo-O (mecanum, holonomic: it strafes) with an Intel RealSense D435.
+ "dingo-o": (dingo("dingo-o", camera_x=0.25, safety={"holonomic_lateral": True}), """rpfd profile: Clearpath Dingo-O (mecanum, holonomic: it strafes) with an Intel RealSense D435.
 
 As configs/dingo-d.yaml, with the four-motor mecanum base (driver.model dingo-o) and lateral
 motion allowed (safety.holonomic_lateral)."""),

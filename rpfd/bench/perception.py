@@ -78,10 +78,10 @@ def run(args: argparse.Namespace) -> int:
         cfg.precision = args.precision
     if args.spin:
         cfg.spin_threads = True
+    if args.size_recall:  # builds its own detectors, one per input size
+        return _print_size_recall(cfg, [int(x) for x in args.size_recall.split(",") if x], args.json)
     rss_start = peak_rss_mb()
     det = create_detector(cfg)
-    if args.size_recall:
-        return _print_size_recall(cfg, [int(x) for x in args.size_recall.split(",") if x], args.json)
     result: dict = {"detector": cfg.detector, "input_size": cfg.movenet.input_size, "threads": cfg.threads,
                     "runtime": cfg.runtime, "precision": cfg.precision,
                     "spin_threads": cfg.spin_threads, "load_average_start": os.getloadavg()[0], "cores": os.cpu_count(),

@@ -51,19 +51,28 @@ def _rss_mb() -> float:
     return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
 
 
-def _run(daemon, virtual: bool, sampler=None):
+def _run(daemon, virtual: bool, rss_every_s: float | None = None):
+    """Run the daemon; with ``rss_every_s``, also sample (pipeline time, RSS MB) that often.
+    Returns (RunResult, samples)."""
     from rpfd.daemon import clock
+
+    samples: list[tuple[float, float]] = []
+
+    async def sampler(loop):
+        while True:
+            samples.append((loop.time(), _rss_mb()))
+            await asyncio.sleep(rss_every_s)
 
     async def main():
         loop = asyncio.get_running_loop()
-        task = loop.create_task(sampler(loop)) if sampler else None
+        task = loop.create_task(sampler(loop)) if rss_every_s else None
         try:
             return await daemon.run()
         finally:
             if task:
                 task.cancel()
 
-    return clock.run(main(), virtual=virtual)
+    return clock.run(main(), virtual=virtual), samples
 
 
 def bench_sim(profile_path: str, seconds: float, tmp: Path) -> dict:
@@ -75,7 +84,7 @@ def bench_sim(profile_path: str, seconds: float, tmp: Path) -> dict:
     prof.sim.realtime = True  # wall clock: tracking costs real time
     prof.logging.directory = str(tmp / "sim")
     d = Daemon(prof, install_signals=False, virtual_clock=False)
-    res = _run(d, virtual=False)
+    res, _ = _run(d, virtual=False)
     lat = summarize_ms(d.control.latencies)
     est = summarize_ms(d.estimate_latencies)
     return {"frame_to_command": lat, "frame_to_estimate": est, "frames": res.summary["frames"],
@@ -133,15 +142,9 @@ def bench_frames(profile_path: str, seconds: float, log: str | None, tmp: Path) 
     prof.logging.directory = str(tmp / "frames-out")
     prof.daemon.duration_s = seconds + 5.0
     d = Daemon(prof, driver=MockDriver(DriverConfig(name="mock")), install_signals=False)
-    rss: list[float] = []
-
-    async def sampler(loop):  # RSS with the real detector loaded, every 2 s
-        while True:
-            rss.append(_rss_mb())
-            await asyncio.sleep(2.0)
-
     t0 = time.monotonic()
-    res = _run(d, virtual=False, sampler=sampler)
+    res, samples = _run(d, virtual=False, rss_every_s=2.0)  # RSS with the real detector loaded
+    rss = [m for _, m in samples]
     perc = d.health.stages.get("frames")
     warm = rss[len(rss) // 10:] if len(rss) >= 10 else rss  # after the first tenth (model, caches, first file)
     return {"log": str(path), "frame_to_command": summarize_ms(d.control.latencies),
@@ -173,16 +176,9 @@ def bench_soak(profile_path: str, minutes: float, tmp: Path) -> dict:
         dwell = list(spec.dwell) * n if isinstance(spec.dwell, list) else spec.dwell
         people.append(spec.model_copy(update={"waypoints": wp, "dwell": dwell}))
     prof.sim.people = people
-    samples: list[tuple[float, float]] = []
-
-    async def sampler(loop):
-        while True:
-            samples.append((loop.time(), _rss_mb()))
-            await asyncio.sleep(10.0)
-
     d = Daemon(prof, install_signals=False, virtual_clock=True)
     t0 = time.monotonic()
-    res = _run(d, virtual=True, sampler=sampler)
+    res, samples = _run(d, virtual=True, rss_every_s=10.0)
     rss = np.asarray([m for _, m in samples])
     t = np.asarray([s for s, _ in samples])
     warm = rss[t >= min(60.0, t[-1] / 2)]  # after the first simulated minute (imports, caches, first file)

@@ -13,6 +13,15 @@ from pydantic import Field, ValidationInfo, field_validator
 from rpfd.config import Section
 
 
+# key -> the key it must not exceed (each checked once both are read: the bound comes first)
+_AT_MOST = {
+    "distance_settle_m": "distance_deadband_m",
+    "approach_decel_mps2": "max_linear_accel_mps2",
+    "lost_decel_mps2": "max_linear_accel_mps2",
+    "search_angular_rads": "max_angular_rads",
+}
+
+
 class ControllerConfig(Section):
     """Following controller: distance, bearing, velocity and acceleration limits."""
 
@@ -88,36 +97,13 @@ class ControllerConfig(Section):
             raise ValueError(f"max_range_m - range_hysteresis_m ({r - v:g}) must exceed follow_distance_m ({f})")
         return v
 
-    @field_validator("distance_settle_m")
+    @field_validator(*_AT_MOST)
     @classmethod
-    def _settle_in_band(cls, v: float, info: ValidationInfo) -> float:
-        b = info.data.get("distance_deadband_m")
+    def _at_most(cls, v: float, info: ValidationInfo) -> float:
+        bound = _AT_MOST[info.field_name]
+        b = info.data.get(bound)
         if b is not None and v > b:
-            raise ValueError(f"must not exceed distance_deadband_m ({b})")
-        return v
-
-    @field_validator("approach_decel_mps2")
-    @classmethod
-    def _approach_decel(cls, v: float, info: ValidationInfo) -> float:
-        a = info.data.get("max_linear_accel_mps2")
-        if a is not None and v > a:
-            raise ValueError(f"must not exceed max_linear_accel_mps2 ({a})")
-        return v
-
-    @field_validator("lost_decel_mps2")
-    @classmethod
-    def _lost_decel(cls, v: float, info: ValidationInfo) -> float:
-        a = info.data.get("max_linear_accel_mps2")
-        if a is not None and v > a:
-            raise ValueError(f"must not exceed max_linear_accel_mps2 ({a})")
-        return v
-
-    @field_validator("search_angular_rads")
-    @classmethod
-    def _search_rate(cls, v: float, info: ValidationInfo) -> float:
-        w = info.data.get("max_angular_rads")
-        if w is not None and v > w:
-            raise ValueError(f"must not exceed max_angular_rads ({w})")
+            raise ValueError(f"must not exceed {bound} ({b})")
         return v
 
 

@@ -73,7 +73,8 @@ class OpenVinoSession:
     def __init__(self, path: str | Path, threads: int = 2, precision: str = "f32") -> None:
         self.path = Path(path)
         self._core = shared_core()
-        self._model = self._read()
+        # (on a broken file OpenVINO's other front ends print their own parse errors to stderr too)
+        self._model = self._core.read_model(str(self.path))
         self.precision = precision
         if precision == "bf16" and "BF16" not in self._core.get_property("CPU", "OPTIMIZATION_CAPABILITIES"):
             self.precision = "f32"  # no bf16 on this CPU: OpenVINO would emulate it, slower than f32
@@ -89,13 +90,6 @@ class OpenVinoSession:
         self._inputs = [self._info(p) for p in self._model.inputs]
         self._outputs = [self._info(p) for p in self._model.outputs]
         self._compiled: dict[tuple, tuple[Any, Any]] = {}  # input shapes -> (compiled model, its infer request)
-
-    def _read(self):
-        # Core.read_model, not a FrontEndManager of our own: a model made by a front end must not
-        # outlive the front end's library (openvinotoolkit/openvino#18388; here an intermittent
-        # segfault when the session was collected). On a broken file OpenVINO tries its other
-        # front ends too, and one of them prints its own parse error to stderr before ours.
-        return self._core.read_model(str(self.path))
 
     @staticmethod
     def _info(port) -> TensorInfo:
@@ -115,7 +109,7 @@ class OpenVinoSession:
         key = tuple(a.shape for a in arrays)
         entry = self._compiled.get(key)
         if entry is None:
-            model = self._read()  # a fresh copy: reshape() changes the model in place
+            model = self._model.clone()  # reshape() changes a model in place; the read one stays dynamic
             model.reshape({port: list(a.shape) for port, a in zip(model.inputs, arrays)})
             compiled = self._core.compile_model(model, "CPU", self._config)
             entry = (compiled, compiled.create_infer_request())  # the request never outlives its model
