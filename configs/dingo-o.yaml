@@ -212,6 +212,9 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #   response_time_s: 0.25  # time constant with which the commanded velocity tracks the control law, s (larger = smoother, slower)
 #   lost_decel_mps2: 0.8  # target lost or out of range: linear deceleration of the ramp to a stop, m/s^2 (<= max_linear_accel_mps2)
 #   prediction_horizon_s: 0.5  # a target estimate is extrapolated with its velocity (and the robot's odometry) for at most this long
+#   keep_clear: true  # keep clear of the other tracked people too: the approach speed toward each (where they are, and where they will be clear_lookahead_s later) is limited so that the robot can stop clear_distance_m from them; the camera sees only ahead, so this covers people in front, not beside or behind
+#   clear_distance_m: 0.8  # distance kept to people other than the target, m, from base_link's origin to the person's centre: half the robot's length, a person's radius (~0.25 m) and a margin
+#   clear_lookahead_s: 0.6  # the other people's positions are also extrapolated this far at their tracked velocity, s: the robot yields to someone about to cross its path
 #   search: true  # target lost: once stopped, turn toward the last bearing
 #   search_delay_s: 1.0  # wait this long stopped before searching, s
 #   search_timeout_s: 6.0  # search for at most this long, then stay stopped, s

@@ -119,6 +119,20 @@ class TargetEstimate:
 
 
 @dataclass
+class Bystander:
+    """Another tracked person (not the target), in base_link at the frame's time, like
+    :class:`TargetEstimate`: the controller keeps clear of them (``vx, vy`` = their ground
+    velocity in base_link axes)."""
+
+    t: float
+    track_id: int
+    x: float
+    y: float
+    vx: float = 0.0
+    vy: float = 0.0
+
+
+@dataclass
 class Twist:
     """Body velocity command in base_link: vx, vy (m/s), wz (rad/s)."""
 

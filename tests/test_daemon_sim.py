@@ -1,5 +1,6 @@
 """End-to-end: the daemon in the closed-loop simulated world."""
 
+import json
 import math
 
 import pytest
@@ -51,3 +52,36 @@ def test_default_scenario_done_criteria(tmp_path):
     assert s["identity_switches"] == 0
     assert s["target_lost_s"] < 3.0
     assert math.isfinite(s["worst_distance_error_m"])
+
+
+def _bystander_scene(prof):
+    """The target walks to (7, 0) and stands; someone walks in from the right and stands at (4.2, -0.45),
+    beside the robot's straight path to its follow point (5, 0)."""
+    from rpfd.sim.scenario import PersonSpec
+
+    prof.sim.people = [
+        PersonSpec(role="target", waypoints=[(2.5, 0.0), (7.0, 0.0)], speed=0.8, stature=1.75, width=0.52,
+                   jitter=0.0),
+        PersonSpec(role="other", waypoints=[(4.2, -3.5), (4.2, -0.45)], start_time=1.0, speed=1.0,
+                   stature=1.65, width=0.5, jitter=0.0),
+    ]
+    return prof
+
+
+@pytest.mark.parametrize("keep_clear", [True, pytest.param(False, marks=pytest.mark.slow)])
+def test_sim_keeps_clear_of_a_bystander_in_the_way(tmp_path, keep_clear):
+    prof = _bystander_scene(sim_profile(tmp_path, duration=16.0, controller={"keep_clear": keep_clear}))
+    drv = sim_driver(prof)
+    res, _ = run_sim(prof, driver=drv)
+    assert res.exit_code == 0, res.reason
+    s = res.summary["sim"]
+    assert s["identity_switches"] == 0
+    if keep_clear:  # it waits short of them, the target in view, and never drives at them closer than allowed
+        assert s["min_distance_driving_m"] >= prof.controller.clear_distance_m - 0.1
+        assert drv.true_pose.x < 4.2 - 0.6
+        assert s["target_lost_s"] < 1.0
+        cmds = [json.loads(m.data) for m in LogReader(res.log_files[0]).messages({"/control/cmd_vel"})]
+        assert any(c["mode"] == "yielding" and c["yield_to"] is not None for c in cmds)
+    else:  # without it, it drives past them at arm's length
+        assert s["min_distance_driving_m"] < 0.6
+        assert drv.true_pose.x > 4.5

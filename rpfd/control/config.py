@@ -74,6 +74,16 @@ class ControllerConfig(Section):
                                    "of the ramp to a stop, m/s^2 (<= max_linear_accel_mps2)")
     prediction_horizon_s: float = Field(0.5, ge=0, le=2.0, description="a target estimate is extrapolated "
                                         "with its velocity (and the robot's odometry) for at most this long")
+    keep_clear: bool = Field(True, description="keep clear of the other tracked people too: the approach "
+                             "speed toward each (where they are, and where they will be clear_lookahead_s "
+                             "later) is limited so that the robot can stop clear_distance_m from them; the "
+                             "camera sees only ahead, so this covers people in front, not beside or behind")
+    clear_distance_m: float = Field(0.8, gt=0, le=5.0, description="distance kept to people other than the "
+                                    "target, m, from base_link's origin to the person's centre: half the "
+                                    "robot's length, a person's radius (~0.25 m) and a margin")
+    clear_lookahead_s: float = Field(0.6, ge=0, le=3.0, description="the other people's positions are also "
+                                     "extrapolated this far at their tracked velocity, s: the robot yields to "
+                                     "someone about to cross its path")
     search: bool = Field(True, description="target lost: once stopped, turn toward the last bearing")
     search_delay_s: float = Field(1.0, ge=0, description="wait this long stopped before searching, s")
     search_timeout_s: float = Field(6.0, ge=0, description="search for at most this long, then stay stopped, s")

@@ -69,6 +69,18 @@ the robot can stop, with reaction time tau and deceleration a, before ``min_dist
 and is never positive closer than ``min_distance_m`` (negative down to
 ``-max_reverse_mps`` with ``back_off``).
 
+**Keeping clear of other people** (``keep_clear``). Every other tracked person j of the frame
+(:class:`rpfd.types.Bystander`) is moved into odom and extrapolated as the target is; toward where
+they are, q_j, and where they will be ``clear_lookahead_s`` later, the robot's velocity is limited
+the same way, with d_c = ``clear_distance_m``::
+
+    v . u_j <= -a tau + sqrt((a tau)^2 + 2 a (|q_j| - d_c)),   u_j = q_j / |q_j|
+
+(a differential base scales its forward or reverse speed; a holonomic one removes the excess
+along u_j, and stops if that breaks another's limit). Moving toward someone already inside d_c
+brakes at once, as inside ``min_distance_m`` of the target. The camera looks ahead: people
+beside or behind the robot are not tracked, and are not kept clear of.
+
 **Smoothing.** The desired twist is tracked through a jerk- and acceleration-limited
 filter (per linear vector and angular axis)::
 
@@ -89,7 +101,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rpfd.control.config import ControllerConfig
-from rpfd.types import Odometry, Pose2D, TargetEstimate, Twist
+from rpfd.types import Bystander, Odometry, Pose2D, TargetEstimate, Twist
 
 
 def _wrap(a: float) -> float:
@@ -119,11 +131,12 @@ def _clip_norm(v: np.ndarray, limit: float) -> np.ndarray:
 class ControllerInfo:
     """What the controller decided this tick (logged by the daemon)."""
 
-    mode: str = "idle"  # idle, following, too_close, out_of_range, lost, searching
+    mode: str = "idle"  # idle, following, yielding, too_close, out_of_range, lost, searching
     distance: float | None = None
     bearing: float | None = None
     desired: Twist | None = None
     target_age_s: float | None = None
+    yield_to: int | None = None  # track id of the other person the speed was limited for (keep_clear)
 
 
 _BRAKE_TAU_S = 0.05  # tracking time constant while braking (the envelope's deceleration is fed forward), s
@@ -158,6 +171,10 @@ class _JerkLimited:
         # the set point is reached in finite time instead of exponentially
         a_floor = min(0.1 * a_max, 0.5 * j_max * dt, n / dt)  # the last step lands exactly, within the jerk limit
         a_land = max(math.sqrt(2.0 * j_max * n) - j_max * dt, a_floor)
+        if j_max * dt >= a_max:
+            # no effective jerk limit (a hard brake): one step can swing the whole acceleration, so landing
+            # only needs a dt <= |dv| (the formula above would cut it to a_floor)
+            a_land = max(a_land, min(a_max, n / dt))
         if a_ff is not None:
             # a moving set point (the braking profile): its own acceleration fed forward, the lag fed back, the
             # feedback within the landing rule below relative to the set point (it is not overshot)
@@ -201,6 +218,8 @@ class FollowController:
         self._beyond_since: dict[str, float | None] = {"r": None, "t": None}  # error beyond the band since
         self._braking: np.ndarray | None = None  # braking profile's acceleration while it limits the speed
         self._brake_dir: np.ndarray | None = None  # holonomic: toward the person's stop point
+        self._others: list[tuple[int, float, np.ndarray, np.ndarray]] = []  # (track id, t, p_odom, v_odom)
+        self._others_src: object = None  # the list they were converted from (it repeats between frames)
         self.info = ControllerInfo()
 
     # ---- target bookkeeping ------------------------------------------------------------------
@@ -226,6 +245,20 @@ class FollowController:
             v = np.zeros(2)
         self._v_odom = pose.rotation() @ v
         self._est_t = target.t
+
+    def _accept_others(self, others) -> None:
+        """Other people into odom with the robot pose at their frame's time (as the target)."""
+        self._others_src = others
+        self._others = []
+        for b in others:
+            if not (math.isfinite(b.x) and math.isfinite(b.y)):
+                continue
+            pose = self._pose_at(b.t)
+            v = np.array([b.vx, b.vy], dtype=float)
+            if not np.all(np.isfinite(v)):
+                v = np.zeros(2)
+            self._others.append((int(b.track_id), float(b.t), np.array(pose.to_odom(float(b.x), float(b.y))),
+                                 pose.rotation() @ v))
 
     def _predicted(self, now: float, pose: Pose2D) -> tuple[np.ndarray, np.ndarray, float]:
         age = now - (self._est_t if self._est_t is not None else now)
@@ -296,13 +329,62 @@ class FollowController:
     # ---- control laws --------------------------------------------------------------------------
     def _approach_limit(self, d: float) -> float:
         """Largest approach speed along the line of sight from which the robot stops before d_min."""
+        return self._stopping_speed(d - self.cfg.min_distance_m)
+
+    def _stopping_speed(self, gap: float) -> float:
+        """Largest speed from which the robot, after its reaction time, stops within ``gap`` m (0 if gap <= 0)::
+
+            v tau + v^2 / (2 a) <= gap,   a = lost_decel_mps2,   tau = response_time_s + a_max / j_max
+        """
         c = self.cfg
         a = c.lost_decel_mps2
         tau = c.response_time_s + c.max_linear_accel_mps2 / c.max_linear_jerk_mps3
-        gap = d - c.min_distance_m
         if gap <= 0.0:
             return 0.0
         return -a * tau + math.sqrt((a * tau) ** 2 + 2.0 * a * gap)
+
+    def _keep_clear(self, v_des: np.ndarray, pose: Pose2D, now: float) -> tuple[np.ndarray, int | None, bool]:
+        """Limit the velocity toward every other person (see the module docstring, "Keeping clear").
+
+        Returns the limited velocity, the track id of the person it was limited most for (or None) and
+        whether the robot is inside ``clear_distance_m`` of someone while moving toward them."""
+        c = self.cfg
+        v = np.array(v_des, dtype=float)
+        holo = self.base == "holonomic"
+        if not holo:
+            v[1] = 0.0
+        cut, who, inside = 0.0, None, False
+        v_now = self._lin.v
+        for tid, t, p_odom, v_odom in self._others:
+            a = min(max(now - t, 0.0), c.prediction_horizon_s)
+            for look in (0.0, c.clear_lookahead_s) if c.clear_lookahead_s > 0 else (0.0,):
+                q = np.array(pose.to_base(*(p_odom + (a + look) * v_odom)))
+                r = float(np.hypot(q[0], q[1]))
+                if r < 1e-6:
+                    continue
+                u = q / r
+                if look == 0.0 and r < c.clear_distance_m and float(v_now @ u) > 0.01:
+                    inside = True
+                limit = self._stopping_speed(r - c.clear_distance_m)
+                excess = float(v @ u) - limit
+                if excess <= 1e-9:
+                    continue
+                before = float(np.linalg.norm(v))
+                if holo:
+                    v = v - excess * u
+                elif abs(u[0]) > 1e-3:
+                    v[0] = limit / u[0]  # v u_x <= limit, ahead (u_x > 0) or behind (u_x < 0)
+                if before - float(np.linalg.norm(v)) > cut:
+                    cut, who = before - float(np.linalg.norm(v)), tid
+        if holo:  # one projection may undo another (people on opposite sides): then stop
+            for tid, t, p_odom, v_odom in self._others:
+                a = min(max(now - t, 0.0), c.prediction_horizon_s)
+                q = np.array(pose.to_base(*(p_odom + a * v_odom)))
+                r = float(np.hypot(q[0], q[1]))
+                if r > 1e-6 and float(v @ q) / r > self._stopping_speed(r - c.clear_distance_m) + 1e-6:
+                    v, who = np.zeros(2), tid
+                    break
+        return v, who, inside
 
     def _law_diff(self, p: np.ndarray, vp: np.ndarray, d: float, theta: float,
                   p_stop: np.ndarray) -> tuple[np.ndarray, float, str]:
@@ -386,7 +468,10 @@ class FollowController:
         return v_rest + v_app * u_r, w, mode
 
     # ---- the tick ------------------------------------------------------------------------------
-    def update(self, target: TargetEstimate | None, now: float, odom: Odometry | None = None) -> Twist:
+    def update(self, target: TargetEstimate | None, now: float, odom: Odometry | None = None,
+               others: list[Bystander] | tuple = ()) -> Twist:
+        """One tick: ``target`` the latest estimate (repeated between frames), ``others`` the other
+        tracked people of the same frame (:class:`rpfd.types.Bystander`, repeated likewise)."""
         c = self.cfg
         dt = 0.0 if self._last_now is None else min(max(now - self._last_now, 0.0), 0.2)
         self._last_now = now
@@ -398,6 +483,8 @@ class FollowController:
         elif self._odom_hist:
             self._odom_hist.clear()
 
+        if others is not self._others_src:
+            self._accept_others(others)
         found = target is not None and target.found and math.isfinite(float(target.x)) and math.isfinite(
             float(target.y))
         if found and target.t != self._est_t:
@@ -408,6 +495,7 @@ class FollowController:
         lin_max, a_lin, j_lin = c.max_linear_mps, c.max_linear_accel_mps2, c.max_linear_jerk_mps3
         ang_max, a_ang, j_ang = c.max_angular_rads, c.max_angular_accel_rads2, c.max_angular_jerk_rads3
         tau = c.response_time_s
+        tau_lin = None  # the linear filter's own time constant, when it must differ (keep_clear's brake)
         a_ff = None
         info = ControllerInfo()
         if found:
@@ -471,13 +559,19 @@ class FollowController:
         if mode != "lost" and mode != "searching":
             self._stopped_since = None
 
+        if c.keep_clear and self._others:
+            v_des, info.yield_to, inside = self._keep_clear(v_des, pose, now)
+            if info.yield_to is not None and mode == "following":
+                mode = "yielding"
+            if inside:  # moving toward somebody already inside clear_distance_m: brake now (linear only)
+                j_lin, tau_lin = 1e9, min(tau, 0.05)
         if self.base != "holonomic":
             v_des = np.array([float(v_des[0]), 0.0])
         v_des = _clip_norm(np.asarray(v_des, dtype=float), lin_max)
         w_des = float(np.clip(w_des, -ang_max, ang_max))
         if a_ff is not None and self.base != "holonomic":
             a_ff = np.array([float(a_ff[0]), 0.0])
-        v = self._lin.step(v_des, dt, tau, a_lin, j_lin, lin_max, a_ff)
+        v = self._lin.step(v_des, dt, tau if tau_lin is None else tau_lin, a_lin, j_lin, lin_max, a_ff)
         w = self._ang.step(np.array([w_des]), dt, tau, a_ang, j_ang, ang_max)
         info.mode, info.desired = mode, Twist(float(v_des[0]), float(v_des[1]), w_des)
         self.info = info

@@ -80,7 +80,8 @@ def format_summary(s: dict) -> str:
             f"worst {sim['worst_distance_error_m']:.3f} m",
             f"  target lost {sim['target_lost_s']:.1f} s, on the wrong person {sim['wrong_person_s']:.1f} s, "
             f"identity switches {sim['identity_switches']}",
-            f"  minimum distance to anybody {sim['min_distance_m']:.2f} m, "
+            f"  minimum distance to anybody {sim['min_distance_m']:.2f} m "
+            f"({sim['min_distance_driving_m']:.2f} m while driving toward them), "
             f"target location error {sim['mean_location_error_m']:.3f} m",
         ]
     for f in s.get("log_files", []):

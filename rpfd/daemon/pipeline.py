@@ -264,7 +264,7 @@ class Daemon:
             else:
                 target, tracks = await loop.run_in_executor(self._track, step.track_only, fo)
             now = loop.time()
-            self.latest = Estimate(target, frame.t, now)
+            self.latest = Estimate(target, frame.t, now, others=step.others(fo, target, tracks))
             self.estimate_latencies.append(now - frame.t)
             self._new_estimate.set()  # the control tick on it runs while the frame is logged below
             self.health.beat("frames", now, now - t_start)

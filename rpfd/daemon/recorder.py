@@ -78,11 +78,12 @@ class Recorder:
         if target.found:
             self.logger.log("/target/pose", n, M.target_pose(n, target))
 
-    def command(self, t: float, twist: Twist, reason: str, latency_s: float | None) -> None:
+    def command(self, t: float, twist: Twist, reason: str, latency_s: float | None, **extra: Any) -> None:
+        """The command sent, the safety decision's reason, and ``extra`` (the controller's mode)."""
         if self.logger is None:
             return
         self.logger.log("/control/cmd_vel", self.ns(t), twist_to_json(
-            t, twist, reason=reason, latency_ms=None if latency_s is None else latency_s * 1e3))
+            t, twist, reason=reason, latency_ms=None if latency_s is None else latency_s * 1e3, **extra))
 
     def odometry(self, t: float, od: Odometry) -> None:
         if self.logger is None:

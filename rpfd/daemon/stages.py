@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from rpfd.geometry import CameraModel
-from rpfd.types import FrameObservations, Odometry, TargetEstimate, Twist
+from rpfd.tracking.frames import bystanders_in_base
+from rpfd.types import Bystander, FrameObservations, Odometry, TargetEstimate, Twist
 
 
 class LatestQueue:
@@ -109,6 +110,7 @@ class Estimate:
     frame_t: float  # capture time of the frame (pipeline clock)
     done_t: float  # when tracking finished
     used: bool = False  # already used by a control tick (for the frame-to-command latency)
+    others: list[Bystander] = field(default_factory=list)  # the other tracked people, kept clear of
 
 
 class FrameStep:
@@ -138,6 +140,11 @@ class FrameStep:
         self.last_tracks = tracks
         return target, tracks
 
+    @staticmethod
+    def others(fo: FrameObservations, target: TargetEstimate, tracks: list) -> list[Bystander]:
+        """The frame's other people (confirmed tracks but the target's) in base_link, for the controller."""
+        return bystanders_in_base(tracks, fo.odom, fo.t, target.track_id if target.found else None)
+
     def record(self, fo: FrameObservations, target: TargetEstimate, tracks: list) -> None:
         """Log a frame's detections and estimate (what :meth:`track` logs)."""
         self.rec.observations(fo, target.box if target.found else None)
@@ -166,10 +173,10 @@ class ControlStep:
 
     def tick(self, now: float, est: Estimate | None, odom: Odometry | None) -> ControlResult:
         s = self.stages
-        target = None
+        target, others = None, ()
         latency = None
         if est is not None:
-            target = est.target
+            target, others = est.target, est.others
             if est.done_t != self._last_estimate_t:
                 s.safety.perception_update(est.done_t)
                 self._last_estimate_t = est.done_t
@@ -177,11 +184,12 @@ class ControlStep:
                 est.used = True
                 latency = now - est.frame_t
                 self.latencies.append(latency)
-        cmd = s.controller.update(target, now, odom)
+        cmd = s.controller.update(target, now, odom, others)
         d = s.safety.tick(s.driver, now, cmd, now)
         self.ticks += 1
         self.stops += int(d.stop)
         reason = "; ".join(d.reasons) if d.stop else ("clamped" if d.clamped else "ok")
         driver_error = any(r.startswith("driver error") for r in d.reasons)
-        self.recorder.command(now, d.twist, reason, latency)
+        info = s.controller.info
+        self.recorder.command(now, d.twist, reason, latency, mode=info.mode, yield_to=info.yield_to)
         return ControlResult(d.twist, reason, latency, d.stop, driver_error)

@@ -13,7 +13,8 @@ odometry, as on the robot.
 The world is also the referee (:class:`SimMetrics`): following-distance error
 ``| |p_target - p_robot| - d_follow |`` sampled at every physics step after
 ``settle_s``, time the target was lost, identity switches, and the minimum distance
-to anybody.
+to anybody: overall, and while the robot was driving toward that person (the people
+do not avoid the robot: one walking into it standing still is not the robot's doing).
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ class SimMetrics:
     dist_sum: float = 0.0
     dist_max: float = 0.0
     min_distance: float = math.inf
+    min_distance_driving: float = math.inf  # while the robot moved toward that person (> DRIVING_MPS)
     frames: int = 0
     frames_lost: int = 0  # target not reported, or reported on nobody
     frames_wrong: int = 0  # reported on another person
@@ -49,11 +51,22 @@ class SimMetrics:
     loc_n: int = 0  # estimate vs truth of the target, m
     loc_sum: float = 0.0
     _last_person: int | None = None
+    _last_robot: tuple[float, float, float] | None = None  # (t, x, y)
+
+    DRIVING_MPS = 0.05  # robot speed toward a person above which it counts as driving toward them, m/s
 
     def physics(self, t: float, robot: Pose2D, people_xy: list[tuple[int, float, float]]) -> None:
+        vx = vy = 0.0
+        if self._last_robot is not None and t > self._last_robot[0]:
+            dt = t - self._last_robot[0]
+            vx, vy = (robot.x - self._last_robot[1]) / dt, (robot.y - self._last_robot[2]) / dt
+        self._last_robot = (t, robot.x, robot.y)
         for pid, x, y in people_xy:
             d = math.hypot(x - robot.x, y - robot.y)
             self.min_distance = min(self.min_distance, d)
+            # a person walking into a standing robot is theirs; this is the robot's own approach
+            if d > 1e-9 and (vx * (x - robot.x) + vy * (y - robot.y)) / d > self.DRIVING_MPS:
+                self.min_distance_driving = min(self.min_distance_driving, d)
             if pid == 0 and t >= self.settle_s:
                 e = abs(d - self.follow_distance)
                 self.dist_n += 1
@@ -94,6 +107,7 @@ class SimMetrics:
             "wrong_person_s": self.frames_wrong * self.frame_dt,
             "identity_switches": int(self.id_switches),
             "min_distance_m": float(self.min_distance),
+            "min_distance_driving_m": float(self.min_distance_driving),
             "mean_location_error_m": self.loc_sum / self.loc_n if self.loc_n else nan,
             "frames": int(self.frames),
         }

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from rpfd.types import Pose2D, Track
+from rpfd.types import Bystander, Pose2D, Track
 
 IDENTITY = Pose2D(0.0, 0.0, 0.0)
 
@@ -60,3 +60,16 @@ def track_in_base(track: Track, pose: Pose2D | None) -> tuple[float, float, floa
     r = np.array([[c, -s], [s, c]])
     cov = r.T @ np.asarray(track.cov, dtype=float) @ r
     return float(x), float(y), float(vx), float(vy), 0.5 * (cov + cov.T)
+
+
+def bystanders_in_base(tracks: list[Track], pose: Pose2D | None, t: float,
+                       target_id: int | None) -> list[Bystander]:
+    """Every confirmed track but the target's, in base_link at ``pose`` (the frame's), for the
+    controller to keep clear of. Tentative tracks are left out: a spurious detection must not
+    stop the robot."""
+    out = []
+    for tr in tracks:
+        if tr.confirmed and tr.track_id != target_id:
+            x, y, vx, vy, _ = track_in_base(tr, pose)
+            out.append(Bystander(t=float(t), track_id=int(tr.track_id), x=x, y=y, vx=vx, vy=vy))
+    return out
