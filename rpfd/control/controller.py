@@ -343,6 +343,15 @@ class FollowController:
             return 0.0
         return -a * tau + math.sqrt((a * tau) ** 2 + 2.0 * a * gap)
 
+    def _others_at(self, now: float, pose: Pose2D, look: float):
+        """(track id, base_link position, range) of every other person, extrapolated ``look`` s past now."""
+        h = self.cfg.prediction_horizon_s
+        for tid, t, p_odom, v_odom in self._others:
+            q = np.array(pose.to_base(*(p_odom + (min(max(now - t, 0.0), h) + look) * v_odom)))
+            r = float(np.hypot(q[0], q[1]))
+            if r > 1e-6:
+                yield tid, q, r
+
     def _keep_clear(self, v_des: np.ndarray, pose: Pose2D, now: float) -> tuple[np.ndarray, int | None, bool]:
         """Limit the velocity toward every other person (see the module docstring, "Keeping clear").
 
@@ -354,16 +363,11 @@ class FollowController:
         if not holo:
             v[1] = 0.0
         cut, who, inside = 0.0, None, False
-        v_now = self._lin.v
-        for tid, t, p_odom, v_odom in self._others:
-            a = min(max(now - t, 0.0), c.prediction_horizon_s)
-            for look in (0.0, c.clear_lookahead_s) if c.clear_lookahead_s > 0 else (0.0,):
-                q = np.array(pose.to_base(*(p_odom + (a + look) * v_odom)))
-                r = float(np.hypot(q[0], q[1]))
-                if r < 1e-6:
-                    continue
+        looks = (0.0, c.clear_lookahead_s) if c.clear_lookahead_s > 0 else (0.0,)
+        for look in looks:
+            for tid, q, r in self._others_at(now, pose, look):
                 u = q / r
-                if look == 0.0 and r < c.clear_distance_m and float(v_now @ u) > 0.01:
+                if look == 0.0 and r < c.clear_distance_m and float(self._lin.v @ u) > 0.01:
                     inside = True
                 limit = self._stopping_speed(r - c.clear_distance_m)
                 excess = float(v @ u) - limit
@@ -377,13 +381,10 @@ class FollowController:
                 if before - float(np.linalg.norm(v)) > cut:
                     cut, who = before - float(np.linalg.norm(v)), tid
         if holo:  # one projection may undo another (people on opposite sides): then stop
-            for tid, t, p_odom, v_odom in self._others:
-                a = min(max(now - t, 0.0), c.prediction_horizon_s)
-                q = np.array(pose.to_base(*(p_odom + a * v_odom)))
-                r = float(np.hypot(q[0], q[1]))
-                if r > 1e-6 and float(v @ q) / r > self._stopping_speed(r - c.clear_distance_m) + 1e-6:
-                    v, who = np.zeros(2), tid
-                    break
+            for look in looks:
+                for tid, q, r in self._others_at(now, pose, look):
+                    if float(v @ q) / r > self._stopping_speed(r - c.clear_distance_m) + 1e-6:
+                        return np.zeros(2), tid, inside
         return v, who, inside
 
     def _law_diff(self, p: np.ndarray, vp: np.ndarray, d: float, theta: float,
