@@ -86,12 +86,16 @@ def test_someone_beside_the_path_barely_slows_it():
     assert passing[-1][1] > 0.97 * free[-1][1]
 
 
+def crossing(t_meet=5.0):
+    """Someone crossing the path at 1 m/s, timed to be where the robot (following TARGET alone) is at t_meet."""
+    free, _ = closed_loop("diff", [TARGET], seconds=8.0)
+    x_meet = next(p[1] for p in free if p[0] >= t_meet)
+    return walker(x_meet, -t_meet * 1.0, 0.0, 1.0)  # at (x_meet, 0) at t_meet
+
+
 def test_yields_to_someone_crossing_ahead():
     """A person crossing the path at walking speed, timed to meet the robot: it lets them pass."""
-    free, _ = closed_loop("diff", [TARGET], seconds=8.0)
-    t_meet = 5.0
-    x_meet = next(p[1] for p in free if p[0] >= t_meet)
-    crosser = walker(x_meet, -t_meet * 1.0, 0.0, 1.0)  # at (x_meet, 0) at t_meet
+    crosser = crossing()
     _, (d_off,) = closed_loop("diff", [TARGET, crosser], seconds=8.0, keep_clear=False)
     _, (d_on,) = closed_loop("diff", [TARGET, crosser], seconds=8.0)
     assert d_off < 0.2  # they would have collided
@@ -99,10 +103,7 @@ def test_yields_to_someone_crossing_ahead():
 
 
 def test_lookahead_zero_only_keeps_clear_of_where_they_are():
-    crosser_t = 5.0
-    free, _ = closed_loop("diff", [TARGET], seconds=8.0)
-    x_meet = next(p[1] for p in free if p[0] >= crosser_t)
-    crosser = walker(x_meet, -crosser_t, 0.0, 1.0)
+    crosser = crossing()
     _, (d_look,) = closed_loop("diff", [TARGET, crosser], seconds=8.0)
     _, (d_now,) = closed_loop("diff", [TARGET, crosser], seconds=8.0, clear_lookahead_s=0.0)
     assert d_look > d_now

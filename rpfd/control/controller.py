@@ -237,36 +237,38 @@ class FollowController:
         s = 0.0 if t1 <= t0 else (t - t0) / (t1 - t0)
         return Pose2D(p0.x + s * (p1.x - p0.x), p0.y + s * (p1.y - p0.y), p0.yaw + s * _wrap(p1.yaw - p0.yaw))
 
-    def _accept(self, target: TargetEstimate) -> None:
-        pose = self._pose_at(target.t)
-        self._p_odom = np.array(pose.to_odom(float(target.x), float(target.y)))
-        v = np.array([target.vx or 0.0, target.vy or 0.0], dtype=float)
+    def _to_odom(self, est: TargetEstimate | Bystander) -> tuple[np.ndarray, np.ndarray]:
+        """A person seen in base_link at ``est.t`` -> (position, velocity) in odom, with the robot pose
+        then (a non-finite velocity counts as standing)."""
+        pose = self._pose_at(est.t)
+        v = np.array([est.vx or 0.0, est.vy or 0.0], dtype=float)
         if not np.all(np.isfinite(v)):
             v = np.zeros(2)
-        self._v_odom = pose.rotation() @ v
+        return np.array(pose.to_odom(float(est.x), float(est.y))), pose.rotation() @ v
+
+    def _in_base_now(self, p_odom: np.ndarray, v_odom: np.ndarray, t: float, now: float, pose: Pose2D,
+                     look: float = 0.0) -> np.ndarray:
+        """That person extrapolated to ``now`` (at most ``prediction_horizon_s``) plus ``look`` s, in
+        base_link at ``pose``."""
+        a = min(max(now - t, 0.0), self.cfg.prediction_horizon_s) + look
+        q = p_odom + a * v_odom
+        return np.array(pose.to_base(float(q[0]), float(q[1])))
+
+    def _accept(self, target: TargetEstimate) -> None:
+        self._p_odom, self._v_odom = self._to_odom(target)
         self._est_t = target.t
 
     def _accept_others(self, others) -> None:
         """Other people into odom with the robot pose at their frame's time (as the target)."""
         self._others_src = others
-        self._others = []
-        for b in others:
-            if not (math.isfinite(b.x) and math.isfinite(b.y)):
-                continue
-            pose = self._pose_at(b.t)
-            v = np.array([b.vx, b.vy], dtype=float)
-            if not np.all(np.isfinite(v)):
-                v = np.zeros(2)
-            self._others.append((int(b.track_id), float(b.t), np.array(pose.to_odom(float(b.x), float(b.y))),
-                                 pose.rotation() @ v))
+        self._others = [(int(b.track_id), float(b.t), *self._to_odom(b)) for b in others
+                        if math.isfinite(b.x) and math.isfinite(b.y)]
 
     def _predicted(self, now: float, pose: Pose2D) -> tuple[np.ndarray, np.ndarray, float]:
-        age = now - (self._est_t if self._est_t is not None else now)
-        a = min(max(age, 0.0), self.cfg.prediction_horizon_s)
-        p_odom = self._p_odom + a * self._v_odom
-        p = np.array(pose.to_base(float(p_odom[0]), float(p_odom[1])))
+        t_est = self._est_t if self._est_t is not None else now
+        p = self._in_base_now(self._p_odom, self._v_odom, t_est, now, pose)
         v_base = pose.rotation().T @ self._v_odom
-        return p, v_base, age
+        return p, v_base, now - t_est
 
     def _stop_point(self, pose: Pose2D) -> np.ndarray:
         """Where the person would come to rest (base_link now) if they braked at ``person_decel_mps2`` from
@@ -345,9 +347,8 @@ class FollowController:
 
     def _others_at(self, now: float, pose: Pose2D, look: float):
         """(track id, base_link position, range) of every other person, extrapolated ``look`` s past now."""
-        h = self.cfg.prediction_horizon_s
         for tid, t, p_odom, v_odom in self._others:
-            q = np.array(pose.to_base(*(p_odom + (min(max(now - t, 0.0), h) + look) * v_odom)))
+            q = self._in_base_now(p_odom, v_odom, t, now, pose, look)
             r = float(np.hypot(q[0], q[1]))
             if r > 1e-6:
                 yield tid, q, r
@@ -378,8 +379,9 @@ class FollowController:
                     v = v - excess * u
                 elif abs(u[0]) > 1e-3:
                     v[0] = limit / u[0]  # v u_x <= limit, ahead (u_x > 0) or behind (u_x < 0)
-                if before - float(np.linalg.norm(v)) > cut:
-                    cut, who = before - float(np.linalg.norm(v)), tid
+                reduced = before - float(np.linalg.norm(v))
+                if reduced > cut:
+                    cut, who = reduced, tid
         if holo:  # one projection may undo another (people on opposite sides): then stop
             for look in looks:
                 for tid, q, r in self._others_at(now, pose, look):
