@@ -109,6 +109,11 @@ def format_summary(s: dict) -> str:
             f"({_num(sim['min_distance_driving_m'], '.2f')} m while driving toward them), "
             f"target location error {_num(sim['mean_location_error_m'], '.3f')} m",
         ]
+        if "min_distance_target_m" in sim:
+            lines.append(f"  minimum distance to the target {_num(sim['min_distance_target_m'], '.2f')} m "
+                         f"({_num(sim['min_distance_target_driving_m'], '.2f')} m driving), to anybody else "
+                         f"{_num(sim['min_distance_others_m'], '.2f')} m "
+                         f"({_num(sim['min_distance_others_driving_m'], '.2f')} m driving)")
     for f in s.get("log_files", []):
         lines.append(f"  log: {f}")
     if s.get("live_url"):

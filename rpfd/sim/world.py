@@ -44,6 +44,10 @@ class SimMetrics:
     dist_max: float = 0.0
     min_distance: float = math.inf
     min_distance_driving: float = math.inf  # while the robot moved toward that person (> DRIVING_MPS)
+    min_target: float = math.inf  # the same two for the target alone, and for everybody else
+    min_target_driving: float = math.inf
+    min_others: float = math.inf
+    min_others_driving: float = math.inf
     frames: int = 0
     frames_lost: int = 0  # target not reported, or reported on nobody
     frames_wrong: int = 0  # reported on another person
@@ -65,9 +69,17 @@ class SimMetrics:
         for pid, x, y in people_xy:
             d = math.hypot(x - robot.x, y - robot.y)
             self.min_distance = min(self.min_distance, d)
+            if pid == 0:
+                self.min_target = min(self.min_target, d)
+            else:
+                self.min_others = min(self.min_others, d)
             # a person walking into a standing robot is theirs; this is the robot's own approach
             if d > 1e-9 and (vx * (x - robot.x) + vy * (y - robot.y)) / d > self.DRIVING_MPS:
                 self.min_distance_driving = min(self.min_distance_driving, d)
+                if pid == 0:
+                    self.min_target_driving = min(self.min_target_driving, d)
+                else:
+                    self.min_others_driving = min(self.min_others_driving, d)
             if pid == 0 and t >= self.settle_s:
                 e = abs(d - self.follow_distance)
                 self.dist_n += 1
@@ -113,6 +125,10 @@ class SimMetrics:
             "identity_switches": int(self.id_switches),
             "min_distance_m": finite(self.min_distance),
             "min_distance_driving_m": finite(self.min_distance_driving),
+            "min_distance_target_m": finite(self.min_target),
+            "min_distance_target_driving_m": finite(self.min_target_driving),
+            "min_distance_others_m": finite(self.min_others),
+            "min_distance_others_driving_m": finite(self.min_others_driving),
             "mean_location_error_m": self.loc_sum / self.loc_n if self.loc_n else None,
             "frames": int(self.frames),
         }
