@@ -25,11 +25,12 @@ def dingo(model: str, camera_x: float, **extra) -> dict:
         "name": model,
         "camera": {"width": 1280, "height": 720, "fx": 910.0, "fy": 910.0, "cx": 640.0, "cy": 360.0,
                    "position": [camera_x, 0.0, 0.19], "pitch_deg": -17.5},
-        # depth: the close-range path (perception.legs) locates the target from its legs when it is close
+        # depth: the close-range path (perception.legs) locates the target from its legs when it is close,
+        # and the scan made while the robot moves is the controller's depth stop (controller.depth_stop)
         "source": {"kind": "realsense", "realsense": {"width": 1280, "height": 720, "fps": 30,
                                                        "use_device_intrinsics": True, "depth": True}},
         # 16:9 frames: the detector's input only as large as the frame needs (0.69x the inference at 1280x720)
-        "perception": {"legs": {"enabled": True}, "movenet": {"square_input": False}},
+        "perception": {"legs": {"enabled": True, "scan_while_moving": True}, "movenet": {"square_input": False}},
         "driver": {"name": "dingo", "model": model, "can": {"interface": "socketcan", "channel": "vcan0"}},
         **extra,
         # depth_every 0: raw depth (25-55 MB/s) is not logged; the leg-height scans are, with the detections
@@ -63,7 +64,7 @@ switches, minimum distance)."""),
     "driver": {"name": "mock", "model": "dingo-d"},
     "logging": {"enabled": True, "directory": "logs", "prefix": "sim-pixels"},
     "daemon": {"control_hz": 30.0},
-    "perception": {"legs": {"enabled": True}},
+    "perception": {"legs": {"enabled": True, "scan_while_moving": True}},
     "sim": {"duration_s": 40.0, "realtime": False, "seed": 0, "camera_fps": 15.0,
             "pixels": {"scene": "follow-away"}},
  }, """rpfd profile: the simulated world seen through real pixels (`rpfd run --profile configs/sim-pixels.yaml`).

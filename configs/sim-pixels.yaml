@@ -119,6 +119,15 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #     surface_offset_m: 0.05  # depth sees the front of the legs; the ground point is this much farther along the line of sight (about a leg's radius), m
 #     sigma_m: 0.08  # std of the cluster centre about the person's ground point (stride, leg shape), m
 #     depth_sigma_rel: 0.01  # stereo depth error std per m^2 of range (RealSense D435: ~1 % at 1 m, as range^2)
+#   obstacles:  # Depth stop's input: what the frame's leg-height depth scan shows near the robot that no track owns.
+#     enabled: true  # hand the controller the scan's clusters that no track owns (when the frame has a scan: perception.legs), so that it stops before them (controller.depth_stop)
+#     max_range_m: 2.0  # scan points farther than this from the robot are not obstacles, m (the depth stop needs only its braking distance and a margin)
+#     join_m: 0.15  # neighbouring scan points (in bearing) closer than this belong to one cluster, m
+#     min_points: 2  # fewest scan points (bearing bins) a cluster needs: fewer are taken for depth noise
+#     legs_width_m: 0.45  # a cluster no wider than this is labelled legs (logging, docs), wider ones surface, m; both stop the robot alike
+#     own_radius_m: 0.45  # a cluster whose nearest point lies within this of a track's position belongs to that track (the person's legs: half a stride, a leg's width and the depth surface), m; the target's own legs never stop the follow
+#     own_sigmas: 2.0  # the ownership radius grows by this many standard deviations of the track's position along the line of sight (an uncertain track owns a wider ring)
+#     own_max_m: 1.0  # cap of the ownership radius, m (a long-unseen track must not hide a passer-by)
 
 perception:  # Perception: detector backend, model cache and appearance features.
   # detector: movenet  # detector backend by name: built-in movenet | onnx-topdown, or a plug-in registered under the entry point group rpfd.detectors
@@ -160,6 +169,7 @@ perception:  # Perception: detector backend, model cache and appearance features
     enabled: true  # make a leg-height depth scan from the depth stream (needs depth: source.realsense.depth, or the simulated pixel world) and let the tracker locate close people from it
     # active_range_m: 2.0  # the scan is made only while the target's estimate is nearer than this, or it was lost less than lost_hold_s ago nearer than this (the cost is spent only then)
     # lost_hold_s: 3.0  # see active_range_m, s
+    scan_while_moving: true  # also make the scan on every frame while the robot moves (its odometry between the last two frames faster than 0.02 m/s), wherever the target is: the controller's depth stop (controller.depth_stop) needs it to see what is in the robot's path (~1.5 ms a frame)
     # min_height_m: 0.08  # lowest point of the leg band above the ground, m (below: the floor, its depth noise)
     # max_height_m: 1.0  # highest point of the leg band, m (about the hips: at 0.5-1 m the camera sees no higher)
     # max_range_m: 2.5  # reach of the scan on the ground, m (stereo depth error grows as range squared)
@@ -243,6 +253,9 @@ perception:  # Perception: detector backend, model cache and appearance features
 #   keep_clear: true  # keep clear of the other tracked people too: the approach speed toward each (where they are, and where they will be clear_lookahead_s later) is limited so that the robot can stop clear_distance_m from them; the camera sees only ahead, so this covers people in front, not beside or behind
 #   clear_distance_m: 0.8  # distance kept to people other than the target, m, from base_link's origin to the person's centre: half the robot's length, a person's radius (~0.25 m) and a margin
 #   clear_lookahead_s: 0.6  # the other people's positions are also extrapolated this far at their tracked velocity, s: the robot yields to someone about to cross its path
+#   depth_stop: true  # depth stop: also stop before what the leg-height depth scan shows near the robot that no track owns (tracker.obstacles: a passer-by the camera's detector does not see, a chair): the speed along the direction of travel is limited so that the robot can stop depth_stop_distance_m before the nearest such point within depth_stop_corridor_m of its path (needs the scan: perception.legs with scan_while_moving)
+#   depth_stop_distance_m: 0.6  # depth stop: distance kept from base_link's origin to the nearest obstacle point along the direction of travel, m: half the robot's length and a margin (the point is a surface, not a person's centre as for clear_distance_m)
+#   depth_stop_corridor_m: 0.5  # depth stop: obstacle points within this of the line of travel (either side) are in the robot's path, m: half its width and a margin (the line is straight: a turning robot sweeps a little more)
 #   occluded_sigmas: 2.0  # target occluded (coasting on the tracker's prediction): the approach limit of the minimum distance is planned as if the person were this many standard deviations of the prediction's added uncertainty (radial std now vs. when last seen) nearer, so the robot slows as the uncertainty grows and never drives faster toward an uncertain position
 #   search: true  # target lost: once stopped, turn toward the last bearing
 #   search_delay_s: 1.0  # wait this long stopped before searching, s

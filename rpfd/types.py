@@ -181,6 +181,32 @@ class Bystander:
 
 
 @dataclass
+class Obstacle:
+    """Something near in the leg-height depth scan that no track owns (tracking output, for the
+    controller's depth stop): a passer-by's legs the image detector does not see (out of view a moment
+    ago, merged into another person's box, too close for the detector), a chair, a wall. In base_link at
+    the frame's time ``t``.
+
+    ``x, y``: its point nearest the robot (base_link origin), m; ``cx, cy``: its centroid, m;
+    ``width``: the distance between its two ends, m; ``points``: scan points (bearing bins) in it;
+    ``kind``: ``legs`` (about a leg's or a pair of legs' width) or ``surface``; ``vx, vy``: its ground
+    velocity in base_link axes (as :class:`Bystander`), from its centroid's motion since the previous
+    frame's scan (0 when it was not seen then).
+    """
+
+    t: float
+    x: float
+    y: float
+    cx: float = 0.0
+    cy: float = 0.0
+    width: float = 0.0
+    points: int = 0
+    kind: str = "surface"
+    vx: float = 0.0
+    vy: float = 0.0
+
+
+@dataclass
 class Twist:
     """Body velocity command in base_link: vx, vy (m/s), wz (rad/s)."""
 

@@ -84,6 +84,19 @@ class ControllerConfig(Section):
     clear_lookahead_s: float = Field(0.6, ge=0, le=3.0, description="the other people's positions are also "
                                      "extrapolated this far at their tracked velocity, s: the robot yields to "
                                      "someone about to cross its path")
+    depth_stop: bool = Field(True, description="depth stop: also stop before what the leg-height depth scan shows "
+                             "near the robot that no track owns (tracker.obstacles: a passer-by the camera's "
+                             "detector does not see, a chair): the speed along the direction of travel is limited "
+                             "so that the robot can stop depth_stop_distance_m before the nearest such point within "
+                             "depth_stop_corridor_m of its path (needs the scan: perception.legs with "
+                             "scan_while_moving)")
+    depth_stop_distance_m: float = Field(0.6, gt=0, le=3.0, description="depth stop: distance kept from base_link's "
+                                         "origin to the nearest obstacle point along the direction of travel, m: half "
+                                         "the robot's length and a margin (the point is a surface, not a person's "
+                                         "centre as for clear_distance_m)")
+    depth_stop_corridor_m: float = Field(0.5, gt=0, le=3.0, description="depth stop: obstacle points within this of "
+                                         "the line of travel (either side) are in the robot's path, m: half its width "
+                                         "and a margin (the line is straight: a turning robot sweeps a little more)")
     occluded_sigmas: float = Field(
         2.0, ge=0, le=10.0, description="target occluded (coasting on the tracker's prediction): the approach "
         "limit of the minimum distance is planned as if the person were this many standard deviations of the "

@@ -81,6 +81,24 @@ along u_j, and stops if that breaks another's limit). Moving toward someone alre
 brakes at once, as inside ``min_distance_m`` of the target. The camera looks ahead: people
 beside or behind the robot are not tracked, and are not kept clear of.
 
+**Depth stop** (``depth_stop``). What the leg-height depth scan shows near the robot that no track
+owns (:class:`rpfd.types.Obstacle`: a passer-by's legs the detector misses, furniture; made by
+:mod:`rpfd.tracking.obstacles`): its nearest point q is moved into odom with the pose at its frame's
+time, on at its velocity (legs clusters: their centroid's motion; surfaces stand) as the other people
+are, and back into base_link now; a moving one is also checked where it will be ``clear_lookahead_s``
+later. With e the direction of the desired
+velocity (a differential base: +-x), a point is in the robot's path when it lies ahead within
+``depth_stop_corridor_m`` (w) of the line of travel, and then the speed along e is limited, with
+d_s = ``depth_stop_distance_m``, as for the minimum distance::
+
+    |q x e| <= w,  q . e > 0:    |v| <= -a tau + sqrt((a tau)^2 + 2 a (q . e - d_s))
+
+(the direction is kept: the robot slows, and stops d_s short of it; mode ``depth_stop``). Moving
+toward such a point faster than that limit allows by more than 0.1 m/s (already nearer than d_s, or
+seen too late for the planned stop: a passer-by stepping in from beside the robot) brakes at once,
+at the full deceleration without the jerk limit. The target's own legs are not obstacles
+(the tracker's target track owns them), nor are other tracked people's (keep_clear has them).
+
 **Occluded target** (``TargetEstimate.state == "occluded"``: the tracker coasts the person's track
 unseen, its covariance C growing). The robot keeps following the prediction, but plans the minimum
 distance from a nearer person: with sigma_r = sqrt(u^T C u) the radial std of the estimate
@@ -119,7 +137,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rpfd.control.config import ControllerConfig
-from rpfd.types import Bystander, Odometry, Pose2D, TargetEstimate, Twist
+from rpfd.types import Bystander, Obstacle, Odometry, Pose2D, TargetEstimate, Twist
 
 
 def _wrap(a: float) -> float:
@@ -153,6 +171,20 @@ def _radial_std(est: TargetEstimate) -> float | None:
     return math.sqrt(max(float(u @ C @ u), 0.0))
 
 
+def odom_pts_to_base(p: np.ndarray, pose: Pose2D) -> np.ndarray:
+    """Points (n, 2) in odom -> base_link at ``pose``."""
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    dx, dy = p[:, 0] - pose.x, p[:, 1] - pose.y
+    return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+
+
+def _along_lateral(q: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance of points (n, 2) along the unit direction e, and their distance from the line through 0 along e."""
+    along = q @ e
+    lateral = np.abs(q[:, 0] * e[1] - q[:, 1] * e[0])
+    return along, lateral
+
+
 def _clip_norm(v: np.ndarray, limit: float) -> np.ndarray:
     n = float(np.linalg.norm(v))
     return v * (limit / n) if n > limit else v
@@ -162,12 +194,13 @@ def _clip_norm(v: np.ndarray, limit: float) -> np.ndarray:
 class ControllerInfo:
     """What the controller decided this tick (logged by the daemon)."""
 
-    mode: str = "idle"  # idle, following, occluded, yielding, too_close, out_of_range, lost, searching
+    mode: str = "idle"  # idle, following, occluded, yielding, depth_stop, too_close, out_of_range, lost, searching
     distance: float | None = None
     bearing: float | None = None
     desired: Twist | None = None
     target_age_s: float | None = None
     yield_to: int | None = None  # track id of the other person the speed was limited for (keep_clear)
+    obstacle_m: float | None = None  # depth stop: distance along the path to the obstacle the speed was limited for
 
 
 _BRAKE_TAU_S = 0.05  # tracking time constant while braking (the envelope's deceleration is fed forward), s
@@ -254,6 +287,8 @@ class FollowController:
         self._brake_dir: np.ndarray | None = None  # holonomic: toward the person's stop point
         self._others: list[tuple[int, float, np.ndarray, np.ndarray]] = []  # (track id, t, p_odom, v_odom)
         self._others_src: object = None  # the list they were converted from (it repeats between frames)
+        self._obstacles = np.zeros((0, 2))  # depth stop: nearest points of the unowned scan clusters, odom
+        self._obstacles_src: object = None
         self.info = ControllerInfo()
 
     # ---- target bookkeeping ------------------------------------------------------------------
@@ -304,6 +339,64 @@ class FollowController:
         self._others_src = others
         self._others = [(int(b.track_id), float(b.t), *self._to_odom(b)) for b in others
                         if math.isfinite(b.x) and math.isfinite(b.y)]
+
+    def _accept_obstacles(self, obstacles) -> None:
+        """Obstacles into odom with the robot pose at their frame's time: (t, x, y, vx, vy) rows."""
+        self._obstacles_src = obstacles
+        rows = []
+        for o in obstacles:
+            if not (math.isfinite(o.x) and math.isfinite(o.y)):
+                continue
+            pose = self._pose_at(o.t)
+            v = pose.rotation() @ np.array([o.vx, o.vy], dtype=float)
+            if not np.all(np.isfinite(v)):
+                v = np.zeros(2)
+            rows.append((float(o.t), *pose.to_odom(float(o.x), float(o.y)), float(v[0]), float(v[1])))
+        self._obstacles = np.array(rows, dtype=float).reshape(-1, 5)
+
+    def _obstacles_at(self, now: float, pose: Pose2D, look: float) -> np.ndarray:
+        """The obstacles' nearest points in base_link now, moved on at their velocity (at most
+        ``prediction_horizon_s`` past their frame) plus ``look`` s."""
+        o = self._obstacles
+        a = np.clip(now - o[:, 0], 0.0, self.cfg.prediction_horizon_s) + look
+        return odom_pts_to_base(o[:, 1:3] + a[:, None] * o[:, 3:5], pose)
+
+    def _depth_stop(self, v_des: np.ndarray, pose: Pose2D, now: float) -> tuple[np.ndarray, float | None, bool]:
+        """Limit the speed along the direction of travel before the obstacles in the path (module docstring,
+        "Depth stop"). Returns the limited velocity, the distance along the path to the obstacle it was
+        limited for (or None) and whether the robot is moving toward one already nearer than d_s."""
+        c = self.cfg
+        v = np.array(v_des, dtype=float)
+        if self.base != "holonomic":
+            v[1] = 0.0
+        if len(self._obstacles) == 0:
+            return v, None, False
+        q_now = self._obstacles_at(now, pose, 0.0)
+        q = q_now
+        if c.clear_lookahead_s > 0 and np.any(self._obstacles[:, 3:5]):
+            q = np.vstack([q_now, self._obstacles_at(now, pose, c.clear_lookahead_s)])
+        inside = False
+        v_now = np.array(self._lin.v, dtype=float)
+        s_now = float(np.linalg.norm(v_now))
+        if s_now > 0.01:
+            # brake at once when moving toward a point nearer than d_s, or one the planned stop no longer
+            # clears (it appeared late: from beside the path, out of the field of view)
+            along, lateral = _along_lateral(q, v_now / s_now)
+            hit = (along > 0.0) & (lateral <= c.depth_stop_corridor_m)
+            if np.any(hit):
+                inside = s_now > self._stopping_speed(float(along[hit].min()) - c.depth_stop_distance_m) + _BRAKE_MARGIN_MPS
+        speed = float(np.linalg.norm(v))
+        if speed <= 1e-9:
+            return v, None, inside
+        along, lateral = _along_lateral(q, v / speed)
+        ahead = (along > 0.0) & (lateral <= c.depth_stop_corridor_m)
+        if not np.any(ahead):
+            return v, None, inside
+        nearest = float(along[ahead].min())
+        limit = self._stopping_speed(nearest - c.depth_stop_distance_m)
+        if speed <= limit + 1e-9:
+            return v, None, inside
+        return v * (limit / speed), nearest, inside
 
     def _predicted(self, now: float, pose: Pose2D) -> tuple[np.ndarray, np.ndarray, float]:
         t_est = self._est_t if self._est_t is not None else now
@@ -514,9 +607,10 @@ class FollowController:
 
     # ---- the tick ------------------------------------------------------------------------------
     def update(self, target: TargetEstimate | None, now: float, odom: Odometry | None = None,
-               others: list[Bystander] | tuple = ()) -> Twist:
+               others: list[Bystander] | tuple = (), obstacles: list[Obstacle] | tuple = ()) -> Twist:
         """One tick: ``target`` the latest estimate (repeated between frames), ``others`` the other
-        tracked people of the same frame (:class:`rpfd.types.Bystander`, repeated likewise)."""
+        tracked people of the same frame (:class:`rpfd.types.Bystander`, repeated likewise), ``obstacles``
+        what the frame's depth scan shows that no track owns (:class:`rpfd.types.Obstacle`, the depth stop)."""
         c = self.cfg
         dt = 0.0 if self._last_now is None else min(max(now - self._last_now, 0.0), 0.2)
         self._last_now = now
@@ -530,6 +624,8 @@ class FollowController:
 
         if others is not self._others_src:
             self._accept_others(others)
+        if obstacles is not self._obstacles_src:
+            self._accept_obstacles(obstacles)
         found = target is not None and target.found and math.isfinite(float(target.x)) and math.isfinite(
             float(target.y))
         if found and target.t != self._est_t:
@@ -611,6 +707,12 @@ class FollowController:
             if info.yield_to is not None and mode in ("following", "occluded"):
                 mode = "yielding"
             if inside:  # moving toward somebody already inside clear_distance_m: brake now (linear only)
+                j_lin, tau_lin = 1e9, min(tau, 0.05)
+        if c.depth_stop:
+            v_des, info.obstacle_m, inside = self._depth_stop(v_des, pose, now)
+            if info.obstacle_m is not None and mode in ("following", "occluded", "yielding"):
+                mode = "depth_stop"
+            if inside:  # moving toward an obstacle already nearer than depth_stop_distance_m: brake now
                 j_lin, tau_lin = 1e9, min(tau, 0.05)
         if self.base != "holonomic":
             v_des = np.array([float(v_des[0]), 0.0])

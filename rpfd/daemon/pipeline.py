@@ -356,7 +356,8 @@ class Daemon:
             else:
                 target, tracks = await loop.run_in_executor(self._track, step.track_only, fo)
             now = loop.time()
-            self.latest = Estimate(target, frame.t, now, others=step.others(fo, target, tracks))
+            obstacles = step.obstacles(fo, target, tracks)
+            self.latest = Estimate(target, frame.t, now, others=step.others(fo, target, tracks), obstacles=obstacles)
             self.estimate_latencies.append(now - frame.t)
             self._new_estimate.set()  # the control tick on it runs while the frame is logged below
             self.health.beat("frames", now, now - t_start)
@@ -366,10 +367,10 @@ class Daemon:
             # tracking thread (FIFO: done before the next frame is tracked, the tracks untouched until
             # then); the frame counts as handled (frames.join(), source end) once it is logged.
             if self.virtual:
-                step.record(fo, target, tracks)
+                step.record(fo, target, tracks, obstacles)
                 self._frame_handled(None)
             else:
-                rec = loop.run_in_executor(self._track, step.record, fo, target, tracks)
+                rec = loop.run_in_executor(self._track, step.record, fo, target, tracks, obstacles)
                 rec.add_done_callback(self._frame_handled)
 
     def _frame_handled(self, rec: asyncio.Future | None) -> None:

@@ -16,9 +16,9 @@ import numpy as np
 from rpfd.geometry import CameraModel
 from rpfd.mcaplog import messages as M
 from rpfd.io.observations import frame_to_json
-from rpfd.mcaplog.codec import estimate_to_json, odometry_to_json, twist_to_json
+from rpfd.mcaplog.codec import estimate_to_json, obstacles_to_json, odometry_to_json, twist_to_json
 from rpfd.mcaplog.writer import McapLogger
-from rpfd.types import FrameObservations, Odometry, TargetEstimate, Track, Twist
+from rpfd.types import FrameObservations, Obstacle, Odometry, TargetEstimate, Track, Twist
 
 
 class Recorder:
@@ -95,6 +95,12 @@ class Recorder:
         self.logger.log("/tracking/scene", n, M.track_scene(n, tracks, target.track_id if target.found else None))
         if target.found:
             self.logger.log("/target/pose", n, M.target_pose(n, target))
+
+    def obstacles(self, t: float, obstacles: list[Obstacle]) -> None:
+        """The depth stop's input of a frame with a depth scan: its clusters that no track owns (base_link)."""
+        if self.logger is None:
+            return
+        self.logger.log("/tracking/obstacles", self.ns(t), obstacles_to_json(t, obstacles))
 
     def command(self, t: float, twist: Twist, reason: str, latency_s: float | None, **extra: Any) -> None:
         """The command sent, the safety decision's reason, and ``extra`` (the controller's mode)."""

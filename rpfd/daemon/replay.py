@@ -214,7 +214,8 @@ def replay(log_path: str, out_path: str | Path, *, source: str = "detections", p
                 fo = fstep.perceive(img, t)
                 fo.odom = frame_pose.get(t_ns) or base.odometry().pose
             target = fstep.track(fo)
-            latest = Estimate(target, t, t, others=fstep.others(fo, target, fstep.last_tracks))
+            latest = Estimate(target, t, t, others=fstep.others(fo, target, fstep.last_tracks),
+                              obstacles=fstep.last_obstacles)
             if profile.daemon.tick_on_estimate:  # as the live control loop does on a fresh estimate
                 od = base.odometry()
                 cstep.tick(t, latest, od)

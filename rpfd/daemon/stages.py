@@ -21,7 +21,9 @@ from rpfd.control.safety import StopKind
 from rpfd.geometry import CameraModel
 from rpfd.profile import Profile
 from rpfd.tracking.frames import bystanders_in_base
-from rpfd.types import Bystander, FrameObservations, Odometry, TargetEstimate, Twist
+from rpfd.tracking.config import ObstaclesConfig
+from rpfd.tracking.obstacles import ObstacleMotion, depth_obstacles
+from rpfd.types import Bystander, FrameObservations, Obstacle, Odometry, TargetEstimate, Twist
 
 
 class LatestQueue:
@@ -69,6 +71,7 @@ class Stages:
     driver: Any
     perception: Any | None = None
     legs: Any | None = None  # the close-range path's depth scanner (perception.legs), None when off
+    obstacles: Any | None = None  # tracker.obstacles: the depth stop's input from the scan (None: not made)
 
 
 def camera_model(profile: Profile, intrinsics: dict | None = None) -> CameraModel:
@@ -113,6 +116,7 @@ def build_stages(profile: Profile, camera: CameraModel, *, with_perception: bool
         driver=drv,
         perception=perception,
         legs=legs,
+        obstacles=profile.tracker.obstacles if profile.tracker.obstacles.enabled else None,
     )
 
 
@@ -125,6 +129,7 @@ class Estimate:
     done_t: float  # when tracking finished
     used: bool = False  # already used by a control tick (for the frame-to-command latency)
     others: list[Bystander] = field(default_factory=list)  # the other tracked people, kept clear of
+    obstacles: list[Obstacle] = field(default_factory=list)  # the scan's unowned clusters (depth stop)
 
 
 class FrameStep:
@@ -135,6 +140,8 @@ class FrameStep:
         self.rec = recorder
         self.frames = 0
         self.last_tracks: list = []
+        self.last_obstacles: list[Obstacle] = []  # of the last frame :meth:`track` handled
+        self.obstacle_motion = ObstacleMotion(stages.obstacles or ObstaclesConfig())
         self.scans = 0  # frames that got a leg-height depth scan (the close-range path active)
         self.close_gate = None
         if stages.legs is not None:
@@ -152,8 +159,10 @@ class FrameStep:
         return fo
 
     def track(self, fo: FrameObservations) -> TargetEstimate:
+        """Tracking + identification + logging of one frame (its obstacles kept in ``last_obstacles``)."""
         target, tracks = self.track_only(fo)
-        self.record(fo, target, tracks)
+        self.last_obstacles = self.obstacles(fo, target, tracks)
+        self.record(fo, target, tracks, self.last_obstacles)
         return target
 
     def track_only(self, fo: FrameObservations) -> tuple[TargetEstimate, list]:
@@ -162,7 +171,7 @@ class FrameStep:
         tracks = self.s.tracker.update(fo)
         target = self.s.identifier.update(fo, tracks)
         if self.close_gate is not None:
-            self.close_gate.update(target)
+            self.close_gate.update(target, fo.odom, fo.t)
         self.frames += 1
         self.last_tracks = tracks
         return target, tracks
@@ -172,10 +181,23 @@ class FrameStep:
         """The frame's other people (confirmed tracks but the target's) in base_link, for the controller."""
         return bystanders_in_base(tracks, fo.odom, fo.t, target.track_id if target.found else None)
 
-    def record(self, fo: FrameObservations, target: TargetEstimate, tracks: list) -> None:
-        """Log a frame's detections and estimate (what :meth:`track` logs)."""
+    def obstacles(self, fo: FrameObservations, target: TargetEstimate, tracks: list) -> list[Obstacle]:
+        """What the frame's depth scan shows that no track owns (the controller's depth stop), in base_link;
+        [] without a scan (``rpfd.tracking.obstacles``)."""
+        if self.s.obstacles is None or fo.scan is None:
+            self.obstacle_motion.reset()
+            return []
+        obs = depth_obstacles(fo.scan, tracks, fo.odom, fo.t, target.track_id if target.found else None,
+                              self.s.obstacles, self.s.camera.t_base[:2])
+        return self.obstacle_motion.update(obs, fo.odom, fo.t)
+
+    def record(self, fo: FrameObservations, target: TargetEstimate, tracks: list,
+               obstacles: list[Obstacle] | None = None) -> None:
+        """Log a frame's detections and estimate (what :meth:`track` logs), and its obstacles when it had a scan."""
         self.rec.observations(fo, target.box if target.found else None)
         self.rec.estimate(fo.t, target, tracks)
+        if fo.scan is not None and obstacles is not None:
+            self.rec.obstacles(fo.t, obstacles)
 
 
 @dataclass
@@ -200,10 +222,10 @@ class ControlStep:
 
     def tick(self, now: float, est: Estimate | None, odom: Odometry | None) -> ControlResult:
         s = self.stages
-        target, others = None, ()
+        target, others, obstacles = None, (), ()
         latency = None
         if est is not None:
-            target, others = est.target, est.others
+            target, others, obstacles = est.target, est.others, est.obstacles
             if est.done_t != self._last_estimate_t:
                 s.safety.perception_update(est.done_t)
                 self._last_estimate_t = est.done_t
@@ -211,12 +233,13 @@ class ControlStep:
                 est.used = True
                 latency = now - est.frame_t
                 self.latencies.append(latency)
-        cmd = s.controller.update(target, now, odom, others)
+        cmd = s.controller.update(target, now, odom, others, obstacles)
         d = s.safety.tick(s.driver, now, cmd, now)
         self.ticks += 1
         self.stops += int(d.stop)
         reason = "; ".join(d.reasons) if d.stop else ("clamped" if d.clamped else "ok")
         driver_error = any(r.kind is StopKind.DRIVER_ERROR for r in d.reasons)
         info = s.controller.info
-        self.recorder.command(now, d.twist, reason, latency, mode=info.mode, yield_to=info.yield_to)
+        self.recorder.command(now, d.twist, reason, latency, mode=info.mode, yield_to=info.yield_to,
+                              obstacle_m=info.obstacle_m)
         return ControlResult(d.twist, reason, latency, d.stop, driver_error)

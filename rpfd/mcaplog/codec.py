@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from rpfd.types import Odometry, TargetEstimate, Track, Twist
+from rpfd.types import Obstacle, Odometry, TargetEstimate, Track, Twist
 
 
 def _f(v: Any) -> float | None:
@@ -53,6 +53,13 @@ def estimate_to_json(t: float, target: TargetEstimate, tracks: list[Track]) -> d
     """The estimate-file line: target in base_link at the frame, tracks in odom."""
     return {"t": float(t), "target": target_to_json(target), "state": target.state,
             "confidence": _f(target.confidence), "tracks": [track_to_json(tr) for tr in tracks]}
+
+
+def obstacles_to_json(t: float, obstacles: list[Obstacle]) -> dict:
+    """``/tracking/obstacles``: the depth stop's input of one frame (base_link at ``t``, nearest first)."""
+    return {"t": float(t), "obstacles": [
+        {"x": _f(o.x), "y": _f(o.y), "cx": _f(o.cx), "cy": _f(o.cy), "width": _f(o.width), "points": int(o.points),
+         "kind": o.kind, "vx": _f(o.vx), "vy": _f(o.vy)} for o in obstacles]}
 
 
 def twist_to_json(t: float, tw: Twist, **extra: Any) -> dict:

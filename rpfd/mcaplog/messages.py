@@ -30,6 +30,7 @@ TOPICS: dict[str, tuple[str, str]] = {
     "/tracking/estimate": ("rpfd.Estimate", "json"),
     "/tracking/scene": ("foxglove.SceneUpdate", "proto"),
     "/target/pose": ("foxglove.PoseInFrame", "proto"),
+    "/tracking/obstacles": ("rpfd.Obstacles", "json"),
     "/control/cmd_vel": ("rpfd.Command", "json"),
     "/odom": ("foxglove.Odometry", "proto"),
     "/odom/json": ("rpfd.Odometry", "json"),
@@ -68,7 +69,17 @@ JSON_SCHEMAS: dict[str, dict] = {
     "rpfd.Command": {
         "type": "object", "description": "velocity command sent to the driver (base_link) and why",
         "properties": {"t": _NUM, "vx": _NUM, "vy": _NUM, "wz": _NUM, "reason": {"type": "string"},
-                       "latency_ms": _NUMN},
+                       "latency_ms": _NUMN, "mode": {"type": "string"}, "yield_to": {"type": ["integer", "null"]},
+                       "obstacle_m": {**_NUMN, "description": "depth stop: distance along the path to the "
+                                                               "obstacle the speed was limited for"}},
+    },
+    "rpfd.Obstacles": {
+        "type": "object", "description": "the depth stop's input of a frame with a depth scan: the scan's clusters "
+                                         "that no track owns, base_link at t, nearest first",
+        "properties": {"t": _NUM, "obstacles": {"type": "array", "items": {"type": "object", "properties": {
+            "x": _NUMN, "y": _NUMN, "cx": _NUMN, "cy": _NUMN, "width": _NUMN, "points": {"type": "integer"},
+            "kind": {"type": "string", "enum": ["legs", "surface"]}, "vx": _NUMN, "vy": _NUMN}, "additionalProperties": False}}},
+        "additionalProperties": False,
     },
     "rpfd.Odometry": {"type": "object", "properties": {k: _NUM for k in ("t", "x", "y", "yaw", "vx", "vy", "wz")}},
     "rpfd.DepthScale": {"type": "object", "properties": {"t": _NUM, "metres_per_unit": _NUMN}},

@@ -105,12 +105,16 @@ class DepthScanner:
         return DepthScan(points=pts, max_range=c.max_range_m)
 
 
-class CloseGate:
-    """When the close-range path runs: the target is close, or was lost close to the robot not long ago.
+MOVING_MPS = 0.02  # robot speed (odometry between two frames) above which it counts as moving, m/s
 
-    ``update(target)`` is given each frame's identification output (base_link estimate); ``active(t)``
-    says whether the next frame gets a depth scan. Before any estimate (start-up) it is off: the
-    target is chosen from image detections first.
+
+class CloseGate:
+    """When the close-range path runs: the target is close, or was lost close to the robot not long ago;
+    with ``scan_while_moving`` also while the robot moves (the depth stop's view of its path).
+
+    ``update(target, odom, t)`` is given each frame's identification output (base_link estimate) and the
+    frame's robot pose and time; ``active(t)`` says whether the next frame gets a depth scan. Before any
+    estimate (start-up) it is off unless the robot moves: the target is chosen from image detections first.
     """
 
     def __init__(self, cfg: LegsConfig) -> None:
@@ -118,15 +122,28 @@ class CloseGate:
         self._near_t: float | None = None  # last time the target was reported nearer than active_range_m
         self._found = False
         self._near = False
+        self._moving = False
+        self._last_pose: tuple[float, float, float] | None = None  # (t, x, y) of the last frame with odometry
 
-    def update(self, target) -> None:
+    def update(self, target, odom=None, t: float | None = None) -> None:
         self._found = bool(target is not None and target.found)
         self._near = self._found and math.hypot(target.x, target.y) < self.cfg.active_range_m
         if self._near:
             self._near_t = float(target.t)
+        if odom is not None and t is not None:
+            last, self._last_pose = self._last_pose, (float(t), float(odom.x), float(odom.y))
+            if last is not None and t > last[0]:
+                self._moving = math.hypot(odom.x - last[1], odom.y - last[2]) / (t - last[0]) > MOVING_MPS
+            elif last is None:
+                self._moving = False
+
+    @property
+    def moving(self) -> bool:
+        """The robot moved between the last two frames (odometry)."""
+        return self._moving
 
     def active(self, t: float) -> bool:
-        if self._near:
+        if self._near or (self.cfg.scan_while_moving and self._moving):
             return True
         return (not self._found and self._near_t is not None
                 and float(t) - self._near_t <= self.cfg.lost_hold_s)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from rpfd.config import Section
 
@@ -224,6 +224,41 @@ class LegsTrackingConfig(Section):
         0.01, ge=0, description="stereo depth error std per m^2 of range (RealSense D435: ~1 % at 1 m, as range^2)")
 
 
+class ObstaclesConfig(Section):
+    """Depth stop's input: what the frame's leg-height depth scan shows near the robot that no track owns."""
+
+    enabled: bool = Field(True, description="hand the controller the scan's clusters that no track owns (when the "
+                          "frame has a scan: perception.legs), so that it stops before them (controller.depth_stop)")
+    max_range_m: float = Field(2.0, gt=0, le=10.0, description="scan points farther than this from the robot are "
+                               "not obstacles, m (the depth stop needs only its braking distance and a margin)")
+    join_m: float = Field(0.15, gt=0, le=1.0, description="neighbouring scan points (in bearing) closer than this "
+                          "belong to one cluster, m")
+    min_points: int = Field(2, ge=1, le=50, description="fewest scan points (bearing bins) a cluster needs: fewer "
+                            "are taken for depth noise")
+    legs_width_m: float = Field(0.45, gt=0, le=2.0, description="a cluster no wider than this is labelled legs "
+                                "(logging, docs), wider ones surface, m; both stop the robot alike")
+    own_radius_m: float = Field(0.45, gt=0, le=2.0, description="a cluster whose nearest point lies within this of "
+                                "a track's position belongs to that track (the person's legs: half a stride, a "
+                                "leg's width and the depth surface), m; the target's own legs never stop the follow")
+    own_sigmas: float = Field(2.0, ge=0, le=10.0, description="the ownership radius grows by this many standard "
+                              "deviations of the track's position along the line of sight (an uncertain track "
+                              "owns a wider ring)")
+    own_max_m: float = Field(1.0, gt=0, le=5.0, validate_default=True, description="cap of the ownership radius, m "
+                             "(a long-unseen track must not hide a passer-by)")
+    match_m: float = Field(0.3, gt=0, le=2.0, description="a legs obstacle is the same as the previous scan's "
+                           "whose centroid lies within this (odom), m: its velocity is the centroid's motion "
+                           "(a walker at 2 m/s moves 0.13 m a frame at 15 frames/s)")
+    max_speed_mps: float = Field(2.5, gt=0, le=10.0, description="obstacle speeds are capped at this, m/s")
+
+    @field_validator("own_max_m")
+    @classmethod
+    def _own_max(cls, v: float, info: ValidationInfo) -> float:
+        r = info.data.get("own_radius_m")
+        if r is not None and v < r:
+            raise ValueError(f"must be at least own_radius_m ({r})")
+        return v
+
+
 class TrackerConfig(Section):
     """Tracking (people location, UKF, association) parameters."""
 
@@ -236,3 +271,4 @@ class TrackerConfig(Section):
     lifecycle: LifecycleConfig = Field(default_factory=LifecycleConfig, description="track birth / deletion")
     single_joint: SingleJointConfig = Field(default_factory=SingleJointConfig, description="single-joint baseline")
     legs: LegsTrackingConfig = Field(default_factory=LegsTrackingConfig, description=LegsTrackingConfig.__doc__)
+    obstacles: ObstaclesConfig = Field(default_factory=ObstaclesConfig, description=ObstaclesConfig.__doc__)

@@ -1,0 +1,315 @@
+"""The depth stop: the scan's clusters that no track owns (rpfd.tracking.obstacles) and the controller's
+stop before them (controller.depth_stop), the scan made while the robot moves (perception.legs)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rpfd.control.config import ControllerConfig
+from rpfd.control.controller import FollowController
+from rpfd.errors import ProfileError
+from rpfd.perception.config import LegsConfig
+from rpfd.perception.depth_scan import CloseGate
+from rpfd.tracking.config import ObstaclesConfig
+from rpfd.tracking.obstacles import depth_obstacles, scan_clusters
+from rpfd.types import DepthScan, Obstacle, Odometry, Pose2D, TargetEstimate, Track, Twist
+
+DT = 1 / 30
+
+
+def legs_points(x, y, spacing=0.25, n=6):
+    """Two legs (n scan points each, 0.12 m wide) side by side across the line of sight at (x, y)."""
+    pts = []
+    for off in (-spacing / 2, spacing / 2):
+        for k in range(n):
+            pts.append((x, y + off + (k - (n - 1) / 2) * 0.12 / (n - 1)))
+    return np.array(pts)
+
+
+def track(tid, x, y, confirmed=True, std=0.05):
+    return Track(track_id=tid, x=x, y=y, vx=0.0, vy=0.0, cov=np.eye(2) * std * std, confirmed=confirmed, hits=10,
+                 misses=0)
+
+
+def scan(*groups):
+    return DepthScan(points=np.vstack(groups), max_range=2.5)
+
+
+# ---- obstacles: what no track owns ---------------------------------------------------------------------
+
+def test_clusters_split_at_gaps_in_bearing_order():
+    pts = np.vstack([legs_points(1.0, 0.0, spacing=0.0), legs_points(1.0, 0.6, spacing=0.0)])
+    cl = scan_clusters(pts, np.zeros(2), join_m=0.15)
+    assert sorted(len(c) for c in cl) == [12, 12]  # spacing 0: both legs at one place
+    assert scan_clusters(np.zeros((0, 2)), np.zeros(2), 0.15) == []
+
+
+def test_the_targets_own_legs_are_not_an_obstacle_a_passers_by_are():
+    cfg = ObstaclesConfig()
+    s = scan(legs_points(1.5, 0.0), legs_points(0.8, 0.5))
+    tracks = [track(1, 1.55, 0.0)]  # the target, its legs in front of its position
+    obs = depth_obstacles(s, tracks, Pose2D(), 3.0, 1, cfg)
+    assert len(obs) == 1
+    o = obs[0]
+    assert isinstance(o, Obstacle) and o.t == 3.0 and o.kind == "legs" and o.points == 12
+    assert abs(o.x - 0.8) < 1e-9 and abs(o.y - (0.5 - 0.125 - 0.06)) < 1e-6  # its point nearest the robot
+    # without the target's track owning them, its legs are an obstacle too
+    assert len(depth_obstacles(s, [], Pose2D(), 3.0, None, cfg)) == 2
+
+
+def test_ownership_in_odom_with_the_robot_pose():
+    cfg = ObstaclesConfig()
+    pose = Pose2D(5.0, 2.0, math.pi / 2)  # the robot at (5, 2) facing +y: base (1.5, 0) = odom (5, 3.5)
+    s = scan(legs_points(1.5, 0.0))
+    assert depth_obstacles(s, [track(1, 5.0, 3.55)], pose, 0.0, 1, cfg) == []
+    assert len(depth_obstacles(s, [track(1, 6.5, 2.0)], pose, 0.0, 1, cfg)) == 1
+
+
+def test_tentative_tracks_own_nothing_confirmed_bystanders_do():
+    cfg = ObstaclesConfig()
+    s = scan(legs_points(1.0, 0.4))
+    assert depth_obstacles(s, [track(7, 1.05, 0.4, confirmed=False)], None, 0.0, None, cfg) != []
+    assert depth_obstacles(s, [track(7, 1.05, 0.4, confirmed=True)], None, 0.0, None, cfg) == []
+    # the target's track owns its legs even before it is confirmed
+    assert depth_obstacles(s, [track(7, 1.05, 0.4, confirmed=False)], None, 0.0, 7, cfg) == []
+
+
+def test_ownership_radius_grows_with_the_tracks_uncertainty_up_to_its_cap():
+    cfg = ObstaclesConfig(own_radius_m=0.45, own_sigmas=2.0, own_max_m=1.0)
+    s = scan(legs_points(1.0, 0.0, spacing=0.0))  # nearest point 0.7 m from the track at 1.7 m
+    assert depth_obstacles(s, [track(1, 1.7, 0.0, std=0.05)], None, 0.0, 1, cfg) != []
+    assert depth_obstacles(s, [track(1, 1.7, 0.0, std=0.2)], None, 0.0, 1, cfg) == []  # 0.45 + 0.4
+    s2 = scan(legs_points(0.5, 0.0, spacing=0.0))  # 1.2 m from it: beyond the cap however uncertain
+    assert depth_obstacles(s2, [track(1, 1.7, 0.0, std=2.0)], None, 0.0, 1, cfg) != []
+
+
+def test_far_points_noise_and_no_scan():
+    cfg = ObstaclesConfig(max_range_m=2.0, min_points=2)
+    assert depth_obstacles(scan(legs_points(2.3, 0.0)), [], None, 0.0, None, cfg) == []
+    assert depth_obstacles(DepthScan(points=np.array([[1.0, 0.0]]), max_range=2.5), [], None, 0.0, None, cfg) == []
+    assert depth_obstacles(None, [], None, 0.0, None, cfg) == []
+    assert depth_obstacles(scan(legs_points(1.0, 0.0)), [], None, 0.0, None, ObstaclesConfig(enabled=False)) == []
+    wall = np.array([(1.2, y) for y in np.linspace(-0.6, 0.6, 25)])
+    (o,) = depth_obstacles(DepthScan(points=wall, max_range=2.5), [], None, 0.0, None, cfg)
+    assert o.kind == "surface" and abs(o.width - 1.2) < 1e-9 and abs(o.x - 1.2) < 1e-9 and abs(o.y) < 0.03
+
+
+def test_obstacle_keys_are_validated_with_the_key_named():
+    from rpfd.profile import Profile
+
+    with pytest.raises(Exception, match="own_max_m"):
+        ObstaclesConfig(own_radius_m=0.5, own_max_m=0.3)
+    with pytest.raises(Exception, match="depth_stop_distance_m"):
+        ControllerConfig(depth_stop_distance_m=-1.0)
+    from rpfd.config import validate_mapping
+
+    with pytest.raises(ProfileError, match="tracker.obstacles.own_max_m"):
+        validate_mapping(Profile, {"tracker": {"obstacles": {"own_max_m": 0.1}}}, "p.yaml")
+
+
+# ---- the controller's stop ------------------------------------------------------------------------------
+
+def drive(obstacles_world, seconds=8.0, target=(4.0, 0.0), base="diff", **cfg):
+    """A robot following a target standing far ahead (world = odom, perfect odometry), with standing obstacles
+    (world points) handed as the frame's obstacles at 15 fps. Returns (path, modes)."""
+    ctl = FollowController(ControllerConfig(**cfg), base)
+    pose, path, modes = Pose2D(), [], []
+    obs: list = []
+    for k in range(int(seconds / DT)):
+        t = k * DT
+        xb, yb = pose.to_base(*target)
+        tgt = TargetEstimate(t=t, track_id=1, x=xb, y=yb, vx=0.0, vy=0.0, state="tracking")
+        if k % 2 == 0:
+            obs = [Obstacle(t=t, x=p[0], y=p[1]) for p in (pose.to_base(*w) for w in obstacles_world)
+                   if math.hypot(*p) <= 2.0 and p[0] > 0]
+        cmd = ctl.update(tgt, t, Odometry(t, Pose2D(pose.x, pose.y, pose.yaw), Twist()), (), obs)
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        pose = Pose2D(pose.x + (c * cmd.vx - s * cmd.vy) * DT, pose.y + (s * cmd.vx + c * cmd.vy) * DT,
+                      pose.yaw + cmd.wz * DT)
+        path.append((pose.x, pose.y, cmd.vx))
+        modes.append((ctl.info.mode, ctl.info.obstacle_m))
+    return path, modes
+
+
+@pytest.mark.parametrize("base", ["diff", "holonomic"])
+def test_stops_depth_stop_distance_before_an_obstacle_in_the_path(base):
+    cfg = ControllerConfig()
+    path, modes = drive([(1.5, 0.1)], base=base)
+    assert abs(path[-1][2]) < 0.01  # stopped
+    gap = 1.5 - max(p[0] for p in path)
+    assert cfg.depth_stop_distance_m - 0.05 <= gap <= cfg.depth_stop_distance_m + 0.15, gap
+    assert any(m == "depth_stop" and d is not None for m, d in modes)
+    # without the depth stop it drives on to the follow distance, through the obstacle
+    path_off, _ = drive([(1.5, 0.1)], base=base, depth_stop=False)
+    assert path_off[-1][0] > 1.9
+
+
+def test_an_obstacle_beside_the_path_does_not_slow_the_robot():
+    path, modes = drive([(1.0, 0.9), (1.8, -0.7)])
+    free, _ = drive([])
+    assert abs(path[-1][0] - free[-1][0]) < 1e-9
+    assert all(m != "depth_stop" for m, _ in modes)
+
+
+def test_moving_toward_an_obstacle_already_inside_brakes_at_once():
+    """Something appears 0.5 m ahead of a robot moving at ~1 m/s (inside depth_stop_distance_m): the jerk
+    limit is lifted, the robot decelerates at the full rate."""
+    ctl = FollowController(ControllerConfig(), "diff")
+    pose = Pose2D()
+    v_prev, t, decel = 0.0, 0.0, []
+    for k in range(200):
+        t = k * DT
+        xb, _ = pose.to_base(3.0 + 1.0 * t, 0.0)  # a target walking away: the robot speeds up to ~1 m/s
+        tgt = TargetEstimate(t=t, track_id=1, x=xb, y=0.0, vx=1.0, vy=0.0, state="tracking")
+        obs = [] if k < 120 else [Obstacle(t=t, x=0.5, y=0.0)]  # moves with the robot: always 0.5 m ahead
+        cmd = ctl.update(tgt, t, Odometry(t, pose, Twist()), (), obs)
+        if k == 119:
+            assert cmd.vx > 0.8
+        if k >= 120:
+            decel.append((v_prev - cmd.vx) / DT)
+        v_prev = cmd.vx
+        pose = Pose2D(pose.x + cmd.vx * DT, 0.0, 0.0)
+        if k >= 120 and cmd.vx <= 1e-6:
+            break
+    # full deceleration from the first tick (jerk-limited it would take 0.25 s to build up)
+    assert decel[0] >= ControllerConfig().max_linear_accel_mps2 * 0.95
+    assert v_prev <= 1e-6 and k < 120 + 40  # stopped from ~1 m/s within 1.3 s
+
+
+def test_obstacles_are_held_in_odom_between_frames():
+    """The same obstacle list repeated while the robot moves: the robot stops before the point where it was
+    seen, not a fixed distance ahead of wherever the robot has got to."""
+    ctl = FollowController(ControllerConfig(), "diff")
+    pose = Pose2D()
+    obs = [Obstacle(t=0.0, x=1.5, y=0.0)]
+    x_max = 0.0
+    for k in range(300):
+        t = k * DT
+        tgt = TargetEstimate(t=t, track_id=1, x=4.0 - pose.x, y=0.0, vx=0.0, vy=0.0, state="tracking")
+        cmd = ctl.update(tgt, t, Odometry(t, pose, Twist()), (), obs)
+        pose = Pose2D(pose.x + cmd.vx * DT, 0.0, 0.0)
+        x_max = max(x_max, pose.x)
+    assert 1.5 - ControllerConfig().depth_stop_distance_m - 0.15 <= x_max <= 1.5 - 0.55
+
+
+# ---- the scan while moving -------------------------------------------------------------------------------
+
+def test_close_gate_scans_while_the_robot_moves_when_asked():
+    far = TargetEstimate(t=0.0, track_id=1, x=3.5, y=0.0)
+    for while_moving in (False, True):
+        g = CloseGate(LegsConfig(enabled=True, active_range_m=2.0, scan_while_moving=while_moving))
+        g.update(far, Pose2D(0.0, 0.0, 0.0), 0.0)
+        assert not g.active(0.1)  # target far, robot not known to move
+        g.update(far, Pose2D(0.05, 0.0, 0.0), 0.1)  # 0.5 m/s
+        assert g.moving and g.active(0.2) == while_moving
+        g.update(far, Pose2D(0.0505, 0.0, 0.0), 0.2)  # 0.005 m/s: standing
+        assert not g.moving and not g.active(0.3)
+
+
+# ---- obstacle motion -------------------------------------------------------------------------------------
+
+def test_legs_obstacles_get_their_velocity_in_odom_surfaces_none():
+    from rpfd.tracking.obstacles import ObstacleMotion
+
+    m = ObstacleMotion(ObstaclesConfig())
+    vel = []
+    for k in range(4):
+        t = k / 15
+        pose = Pose2D(0.8 * t, 0.0, 0.0)  # the robot drives on at 0.8 m/s: not the obstacle's motion
+        y = 0.9 - 1.4 * t  # a passer-by crossing toward the path at 1.4 m/s
+        legs = Obstacle(t=t, x=1.5 - pose.x, y=y, cx=1.6 - pose.x, cy=y, kind="legs")
+        wall = Obstacle(t=t, x=1.9 - pose.x, y=0.0, cx=1.9 - pose.x, cy=0.3 * k, kind="surface")
+        out = m.update([legs, wall], pose, t)
+        vel.append((out[0].vx, out[0].vy))
+        assert out[1].vx == 0.0 and out[1].vy == 0.0
+    assert vel[0] == (0.0, 0.0)  # first seen: no velocity yet
+    assert abs(vel[-1][1] + 1.4) < 0.2 and abs(vel[-1][0]) < 1e-6
+    m.reset()
+    (o,) = m.update([Obstacle(t=1.0, x=1.0, y=0.0, cx=1.0, cy=0.0, kind="legs")], None, 1.0)
+    assert (o.vx, o.vy) == (0.0, 0.0)
+
+
+def test_a_passer_by_walking_into_the_path_is_stopped_for_before_they_arrive():
+    """A passer-by's legs 1.4 m ahead and 0.9 m to the side walk across the path at 1.4 m/s while the robot
+    follows at speed: with their velocity the robot brakes while they are still beside the path."""
+    cfg = ControllerConfig()
+
+    def run(with_velocity):
+        ctl = FollowController(cfg, "diff")
+        pose, t_brake = Pose2D(), None
+        for k in range(120):
+            t = k * DT
+            xb, _ = pose.to_base(3.0 + 1.0 * t, 0.0)
+            tgt = TargetEstimate(t=t, track_id=1, x=xb, y=0.0, vx=1.0, vy=0.0, state="tracking")
+            obs = []
+            if k >= 90:  # seen from t = 3 s: world (x_r + 1.4, 0.9) at t = 3 s, walking -y at 1.4 m/s
+                ty = 0.9 - 1.4 * (t - 3.0)
+                xo = x_at_3 + 1.4
+                xb_o, yb_o = pose.to_base(xo, ty)
+                obs = [Obstacle(t=t, x=xb_o, y=yb_o, kind="legs", vx=0.0, vy=-1.4 if with_velocity else 0.0)]
+            else:
+                x_at_3 = pose.x
+            cmd = ctl.update(tgt, t, Odometry(t, pose, Twist()), (), obs)
+            if t_brake is None and ctl.info.mode == "depth_stop":
+                t_brake = t
+            pose = Pose2D(pose.x + cmd.vx * DT, 0.0, 0.0)
+        return t_brake
+
+    t_with, t_without = run(True), run(False)
+    assert t_with is not None and t_with <= 3.0 + 2 * DT
+    assert t_without is None or t_without > t_with + 0.1
+
+
+# ---- closed loop on real pixels ---------------------------------------------------------------------------
+
+@pytest.mark.realdata
+@pytest.mark.slow
+def test_closed_loop_stops_for_a_passer_by_the_camera_sees_only_as_legs(tmp_path):
+    """`rpfd run --profile configs/sim-pixels.yaml --seed 1`, the first 23 s: at ~21 s a passer-by walks in
+    from beside the robot across its path; the detector sees them only merged with the target, the depth scan
+    sees their legs. The depth stop brakes for them (before it: 0.28 m while driving toward them, the
+    robot at 0.72 m/s); the target's own legs never stop the follow (it keeps >= 1.9 m to the target)."""
+    import json
+    from pathlib import Path
+
+    from rpfd.daemon import clock
+    from rpfd.daemon.pipeline import Daemon
+    from rpfd.mcaplog import LogReader
+    from rpfd.profile import load_profile
+
+    from rpfd.errors import RpfdError
+    from rpfd.perception.data import data_path
+    from rpfd.perception.models import model_path
+
+    try:
+        for n in ("person.jpg", "bus.jpg", "vtest.avi", "building.jpg"):
+            data_path(n)
+        model_path("movenet-multipose")
+    except RpfdError as e:
+        pytest.fail(f"{e} (run scripts/setup.sh)")
+    path = Path(__file__).resolve().parents[1] / "configs" / "sim-pixels.yaml"
+    prof = load_profile(path)
+    prof.sim.duration_s = 23.0
+    prof.sim.seed = 1
+    prof.logging.directory = str(tmp_path)
+    prof.logging.image_every = 10
+
+    async def main():
+        d = Daemon(prof, profile_text=path.read_text(), install_signals=False, virtual_clock=True)
+        return await d.run(), d
+
+    res, _ = clock.run(main(), virtual=True)
+    assert res.exit_code == 0, res.reason
+    s = res.summary["sim"]
+    assert s["identity_switches"] == 0 and s["wrong_person_s"] == 0.0
+    assert s["min_distance_others_driving_m"] >= 0.4, s
+    assert s["min_distance_target_m"] >= prof.controller.min_distance_m, s
+    reader = LogReader(res.log_files[0])
+    cmds = [json.loads(m.data) for m in reader.messages({"/control/cmd_vel"})]
+    stops = [c["t"] for c in cmds if c.get("mode") == "depth_stop"]
+    assert stops and 20.5 <= min(stops) <= 21.5 and all(c["obstacle_m"] is not None for c in cmds
+                                                         if c.get("mode") == "depth_stop")
+    assert not [t for t in stops if t < 20.5]  # nothing else (the target's legs, the room) stopped it
+    obs = [json.loads(m.data) for m in reader.messages({"/tracking/obstacles"})]
+    assert obs and any(o["obstacles"] and o["obstacles"][0]["kind"] == "legs" for o in obs)
