@@ -126,6 +126,8 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #     own_radius_m: 0.45  # a cluster whose nearest point lies within this of a track's position belongs to that track (the person's legs: half a stride, a leg's width and the depth surface), m; the target's own legs never stop the follow
 #     own_sigmas: 2.0  # the ownership radius grows by this many standard deviations of the track's position along the line of sight (an uncertain track owns a wider ring)
 #     own_max_m: 1.0  # cap of the ownership radius, m (a long-unseen track must not hide a passer-by)
+#     match_m: 0.3  # a legs obstacle is the same as the previous scan's whose centroid lies within this (odom), m: its velocity is the centroid's motion (a walker at 2 m/s moves 0.13 m a frame at 15 frames/s)
+#     max_speed_mps: 2.5  # obstacle speeds are capped at this, m/s
 
 perception:  # Perception: detector backend, model cache and appearance features.
   # detector: movenet  # detector backend by name: built-in movenet | onnx-topdown, or a plug-in registered under the entry point group rpfd.detectors
