@@ -483,3 +483,20 @@ def test_target_kept_through_head_cut_views_and_crossings(name, tmp_path):
     assert fs.within_far >= 0.97, fs
     assert fs.longest_wrong_s <= 0.3 and fs.target_id_changes == 0, fs
     assert all(n <= 1 for n in fs.unreported_after_hidden), fs
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_never_close_target_stays_beyond_two_metres(seed):
+    """The never-close scene exists to measure a person whose scale no close view fixes: the target
+    must start far (>= 5.5 m) and never come within 2 m of the camera, on any seed's jitter."""
+    _need_data()
+    from rpfd.sim.pixels.scenes import PRESETS, build_actors
+
+    sc = PRESETS["never-close"]
+    target = build_actors(sc, np.random.default_rng(seed))[0]  # photos are not needed for the walk
+    ranges = [math.hypot(st.x - sc.camera.position[0], st.y - sc.camera.position[1])
+              for st in (target.walker.state(t) for t in np.arange(0.0, sc.duration, 0.1)) if st.present]
+    assert ranges and ranges[0] >= 5.5
+    assert min(ranges) >= 2.0
+    assert max(ranges) <= 6.5

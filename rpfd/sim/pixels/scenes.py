@@ -313,6 +313,12 @@ PRESETS: dict[str, PixelScene] = {s.name: s for s in (
                             waypoints=[(3.0, 0.0), (3.2, 0.3), (2.8, -0.3), (3.0, 0.0)], dwell=[2.0, 3.0, 3.0, 3.0]),
                 *_crossers((4.0, 11.0, 18.0, 25.0), 1.5, ("person",), speed=0.9, kind="panel")]),
     PixelScene(
+        name="never-close", description="the target is first seen at 6 m and walks back and forth between 6 m and "
+        "2.2 m, never closer: no close view ever fixes their scale", duration=28.0, room=RoomSpec(front="leuvenB.jpg"),
+        people=[PixelPerson(role="target", photo="bus-black", speed=0.6, jitter=0.05,
+                            waypoints=[(6.0, 0.3), (2.2, -0.2), (4.5, 0.5), (2.4, 0.0), (6.0, -0.3)],
+                            dwell=[1.0, 1.0, 1.0, 1.0, 0.0])]),
+    PixelScene(
         name="lookalike", description="the same person, mirrored, walks near the target and swaps sides with it",
         duration=30.0, room=RoomSpec(front="leuvenB.jpg", right="building.jpg"),
         people=[PixelPerson(role="target", photo="bus-black", speed=0.6, jitter=0.05,
