@@ -87,6 +87,7 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #     gate_prob: 0.9999  # chi-square probability of the association gate
 #     use_bottom: true  # also compare the box bottom with the projected ground point
 #     use_top: true  # also compare the box top with the projected head top (stature)
+#     use_joint_rows: true  # also compare the visible joints' image rows with the track's predicted rows (its prior heights): tells a person crossing close in front, box cut at top and bottom, from the far person behind
 #     birth_iou: 0.3  # an unmatched detection overlapping a track's box above this IoU spawns no track
 #     birth_min_dist_m: 0.35  # an unmatched detection located closer than this to a track spawns no track, m
 #     min_score: 0.2  # detections with a lower score are ignored

@@ -160,3 +160,51 @@ def test_chest_camera_hips_only_and_cut_box_use_the_whole_edge_for_range():
     without = run_edge(TrackerConfig(joints=JointsConfig(use_box_width=False)))
     assert with_edge < 0.08
     assert 2 * with_edge < without, (with_edge, without)
+
+
+D615 = CameraModel(640, 480, 615, 615, 320, 240, (0, 0, 0.19), 0, -17.5, 0)  # the real-pixel harness's camera
+
+
+def _far_target_then_close_crosser(use_joint_rows: bool):
+    """A target stands at 3.5 m; from frame 20 it is hidden while a person steps out at 1.6 m right in front
+    of it (from behind someone else, say) and walks on across, its box cut at the top (head) and the bottom (feet) by the image borders. Returns the target's track id,
+    the crosser's frames (tracks, crosser's box) and the crosser's boxes' cut flags."""
+    from rpfd.tracking.config import TrackerConfig
+
+    cfg = TrackerConfig()
+    cfg.association.use_joint_rows = use_joint_rows
+    trk = make_tracker("visible-joint", D615, cfg)
+    rng = np.random.default_rng(3)
+    target_id, crossing = None, []
+    for k in range(36):
+        t = 0.1 * k
+        if k < 20:
+            dets = [render_person(D615, 3.5, 0.0, stature=1.75, rng=rng, kp_sigma=1.5, box_sigma=1.5)]
+        else:  # appears at bearing ~0 and walks to the right at 1.1 m/s
+            dets = [render_person(D615, 1.6, 0.1 - 1.1 * (t - 2.0), stature=1.75, width=0.5, rng=rng,
+                                  kp_sigma=1.5, box_sigma=1.5)]
+        dets = [d for d in dets if d is not None]
+        if k >= 20 and not dets:
+            break  # the crosser has left the image
+        tracks = trk.update(FrameObservations(t=t, detections=dets, image_size=(640, 480)))
+        if k == 19:
+            target_id = next(tr.track_id for tr in tracks if tr.confirmed)
+        elif k >= 20:
+            crossing.append((tracks, dets[0].box))
+    return target_id, crossing
+
+
+def test_far_track_does_not_take_a_close_crosser_whose_box_is_cut_at_top_and_bottom():
+    # The side edges alone cannot tell the crosser from the far person at the same bearing (their edges
+    # overlap); the joints' rows can: at 1.6 m the hips and knees are ~100 px lower in the image.
+    target_id, crossing = _far_target_then_close_crosser(True)
+    assert len(crossing) >= 5 and all(b[1] <= 3.0 and b[3] >= 476.0 for _, b in crossing)  # cut at top and bottom
+    for tracks, _ in crossing:
+        for tr in tracks:
+            if tr.track_id == target_id:
+                assert tr.detection_index is None  # coasting, never on the crosser
+                assert math.hypot(tr.x - 3.5, tr.y) < 0.5
+    # Without the rows the far track does take the crosser (the failure this guards against).
+    target_id, crossing = _far_target_then_close_crosser(False)
+    taken = [tr for tracks, _ in crossing for tr in tracks if tr.track_id == target_id and tr.detection_index is not None]
+    assert taken

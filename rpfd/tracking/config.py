@@ -155,6 +155,9 @@ class AssociationConfig(Section):
     gate_prob: float = Field(0.9999, gt=0.5, lt=1.0, description="chi-square probability of the association gate")
     use_bottom: bool = Field(True, description="also compare the box bottom with the projected ground point")
     use_top: bool = Field(True, description="also compare the box top with the projected head top (stature)")
+    use_joint_rows: bool = Field(
+        True, description="also compare the visible joints' image rows with the track's predicted rows (its prior "
+        "heights): tells a person crossing close in front, box cut at top and bottom, from the far person behind")
     birth_iou: float = Field(
         0.3, ge=0.0, le=1.0, description="an unmatched detection overlapping a track's box above this IoU spawns no track")
     birth_min_dist_m: float = Field(

@@ -23,10 +23,12 @@ from rpfd.tracking.measurement import CameraProjector
 from rpfd.tracking.prior import PersonPrior
 from rpfd.types import Pose2D
 
-# Association components: left edge, right edge, box bottom v, box top v, then the joints' u.
+# Association components: left edge, right edge, box bottom v, box top v, the joints' u (only when the
+# box gives no edge), then the joints' v (rows).
 A_LEFT, A_RIGHT, A_BOTTOM, A_TOP = 0, 1, 2, 3
 A_JOINTS = 4
-N_ASSOC = A_JOINTS + 4
+A_ROWS = A_JOINTS + 4
+N_ASSOC = A_ROWS + 4
 # Row/column indices filling k 2x2 blocks on the diagonal of a (2k, 2k) matrix.
 _BLOCK_IDX = {
     k: (np.repeat(np.arange(2 * k), 2), np.concatenate([[2 * i, 2 * i + 1, 2 * i, 2 * i + 1] for i in range(k)]).astype(int)
@@ -98,7 +100,8 @@ class CueModel:
         A[..., A_RIGHT] = ug + 0.5 * w
         A[..., A_BOTTOM] = v[..., BOTTOM]
         A[..., A_TOP] = v[..., TOP]
-        A[..., A_JOINTS:] = u[..., :4]
+        A[..., A_JOINTS:A_ROWS] = u[..., :4]
+        A[..., A_ROWS:] = v[..., :4]
         Wm, Wc = self.points.Wm, self.points.Wc
         am = np.einsum("s,tsc->tc", Wm, A)
         dA = A - am[:, None, :]
@@ -117,6 +120,10 @@ class CueModel:
         lat = np.stack([-b0[:, 1] / rr, b0[:, 0] / rr], axis=-1)  # (T, 2) across the line of sight
         Jl = np.einsum("tjab,tb->tja", J[..., :2], lat)
         Lm = np.einsum("tja,tjc->tjac", Jl, Jl)
+        # A joint's row also varies with the person's own posture and the prior's height uncertainty, not only
+        # with the state: add that (the v-v term of G, as in the update's R) to the rows' predicted variance.
+        idx = np.arange(A_ROWS, N_ASSOC)
+        acov[:, idx, idx] += G[:, :4, 1, 1]
         # The unscented transform of the projection is only meaningful when every sigma point
         # lies well in front of the camera and the person is near the image: a track
         # beside or behind the robot cannot be associated (it is out of view).
@@ -148,7 +155,11 @@ class CueModel:
         """The detections' box-space components z (D, C), their variances r and mask (eq. 6-7).
 
         The side edges, the box bottom (sole) and top (head top) v; when the box gives none
-        of them (cut on both sides, no sole, no head top), the joints' u.
+        of them (cut on both sides, no sole, no head top), the joints' u; and the visible joints'
+        rows v (``association.use_joint_rows``). A joint's row at a known height says how far the
+        person is even when the box is cut at the top and the bottom (a person crossing close in
+        front, feet below and head above the image): the side edges alone cannot tell them from a
+        far person standing at the same bearing.
         """
         a = self.cfg.association
         D = len(obs)
@@ -173,9 +184,14 @@ class CueModel:
             none = ~mask[:, :A_JOINTS].any(axis=1)
             if none.any():
                 sp = np.array([o.sigma_px[:4] for o in obs])
-                z[:, A_JOINTS:] = uv[:, :4, 0]
-                r[:, A_JOINTS:] = (sp + a.edge_rel_sigma * bw[:, None]) ** 2
-                mask[:, A_JOINTS:] = valid[:, :4] & none[:, None]
+                z[:, A_JOINTS:A_ROWS] = uv[:, :4, 0]
+                r[:, A_JOINTS:A_ROWS] = (sp + a.edge_rel_sigma * bw[:, None]) ** 2
+                mask[:, A_JOINTS:A_ROWS] = valid[:, :4] & none[:, None]
+            if a.use_joint_rows:
+                sp = np.array([o.sigma_px[:4] for o in obs])
+                z[:, A_ROWS:] = uv[:, :4, 1]
+                r[:, A_ROWS:] = sp ** 2
+                mask[:, A_ROWS:] = valid[:, :4]
         return z, r, mask
 
     def measurement(self, obs: list[JointObservation], take, priors: list[PersonPrior]):
