@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from rpfd.bench.stats import scheduling_probe, summarize_ms
+from rpfd.daemon.timing import breakdown, format_breakdown
 
 _REPO = Path(__file__).resolve().parents[2]
 
@@ -90,6 +91,19 @@ def _run(daemon, virtual: bool, rss_every_s: float | None = None):
     if len(ticks) >= 2 and ticks[-1][0] > ticks[0][0]:
         res.summary["control_hz_running"] = (ticks[-1][1] - ticks[0][1]) / (ticks[-1][0] - ticks[0][0])
     return res, samples
+
+
+def _effective_precision(d) -> str | None:
+    """The precision the detector really runs at: OpenVINO runs ``bf16`` only where the CPU has it
+    (AMX / AVX512-BF16), f32 elsewhere, whatever the profile asks."""
+    det = getattr(getattr(getattr(d, "stages", None), "perception", None), "detector", None)
+    sess = getattr(det, "session", None)
+    return getattr(sess, "precision", "f32") if sess is not None else None
+
+
+def _frame_step_ms(d) -> dict:
+    """The frame task's own time per frame (taken -> estimate published), over the whole run."""
+    return summarize_ms([t.marks["estimated"] - t.marks["dequeued"] for t in d.control.timings])
 
 
 def bench_sim(profile_path: str, seconds: float, tmp: Path) -> dict:
@@ -180,10 +194,12 @@ def bench_frames(profile_path: str, seconds: float, log: str | None, tmp: Path, 
     warm = rss[len(rss) // 10:] if len(rss) >= 10 else rss  # after the first tenth (model, caches, first file)
     return {"log": str(path), "frame_to_command": summarize_ms(d.control.latencies),
             "frame_to_estimate": summarize_ms(d.estimate_latencies),
-            "frame_step": summarize_ms(list(perc.durations)) if perc else {}, "frames": res.summary["frames"],
+            "frame_step": _frame_step_ms(d) if perc else {}, "frames": res.summary["frames"],
             "dropped": res.summary["frames_dropped"], "wall_s": round(time.monotonic() - t0, 1),
+            "breakdown": breakdown(list(d.control.timings)), "gc": d.gc_pauses.summary(),
             "detector": prof.perception.detector, "runtime": prof.perception.runtime,
-            "precision": prof.perception.precision, "input_size": prof.perception.movenet.input_size,
+            "precision": prof.perception.precision, "precision_effective": _effective_precision(d),
+            "input_size": prof.perception.movenet.input_size,
             "threads": prof.perception.threads,
             "rss_mb_start": warm[0] if warm else None, "rss_mb_end": warm[-1] if warm else None,
             "rss_mb_max": max(warm) if warm else None,
@@ -254,6 +270,7 @@ def bench_close720(profile_path: str, runs: int, tmp: Path, work: Path | None = 
 
     video, depth = make_close_video(work or tmp, profile_path)
     out: dict = {"video": str(video), "profile": profile_path, "on": [], "off": []}
+    timed: dict[str, list] = {"on": [], "off": []}
     for k in range(2 * runs):
         on = k % 2 == 0
         prof = load_profile(profile_path)
@@ -267,10 +284,14 @@ def bench_close720(profile_path: str, runs: int, tmp: Path, work: Path | None = 
         prof.daemon.watchdog = False
         d = Daemon(prof, driver=MockDriver(DriverConfig(name="mock", model=prof.driver.model)), install_signals=False)
         res, _ = _run(d, virtual=False)
-        out["on" if on else "off"].append({
+        key = "on" if on else "off"
+        timed[key] += list(d.control.timings)
+        out[key].append({
             "frame_to_command": summarize_ms(d.control.latencies), "frames": res.summary["frames"],
             "dropped": res.summary["frames_dropped"], "scans": d.frame_step.scans if d.frame_step else 0,
-            "frame_step": summarize_ms(list(d.health.stages["frames"].durations)) if "frames" in d.health.stages else {}})
+            "frame_step": _frame_step_ms(d), "gc": d.gc_pauses.summary(),
+            "precision_effective": _effective_precision(d), "breakdown": breakdown(list(d.control.timings))})
+    out["breakdown"] = {k: breakdown(v) for k, v in timed.items()}
     return out
 
 
@@ -304,6 +325,12 @@ def bench_soak(profile_path: str, minutes: float, tmp: Path) -> dict:
             "rss_mb_per_minute": per_min,
             "rss_mb_end": float(warm[-1]), "rss_mb_max": float(warm.max()), "growth_pct": float(growth),
             "samples": len(rss), "frames": res.summary["frames"], "sim": res.summary.get("sim")}
+
+
+def _gc_line(g: dict) -> str:
+    gens = ", ".join(f"gen{k} {v}" for k, v in g.get("by_generation", {}).items())
+    return (f"garbage collections {g.get('collections', 0)} ({gens}), longest {g.get('max_ms', 0.0):.1f} ms, "
+            f"{g.get('over_5ms', 0)} over 5 ms")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -341,7 +368,9 @@ def run(args: argparse.Namespace) -> int:
             fc, fe = r["frame_to_command"], r["frame_to_estimate"]
             label = "sim (real time)" if name == "sim" else (
                 f"recorded 640x480 frames + real detector ({r['detector']} {r['input_size']} px, {r['runtime']} "
-                f"{r['precision']}, {r['threads']} threads)")
+                f"{r['precision']}" + (f" (runs {r['precision_effective']}: not on this CPU)"
+                                       if r.get("precision_effective") not in (None, r["precision"]) else "")
+                + f", {r['threads']} threads)")
             print(f"  {label}: {r['frames']} frames, {r['dropped']} dropped")
             if fc.get("n"):
                 print(f"    frame->command  p50 {fc['median_ms']:.1f} ms  p95 {fc['p95_ms']:.1f} ms  "
@@ -352,6 +381,9 @@ def run(args: argparse.Namespace) -> int:
             if r.get("rss_mb_start"):
                 print(f"    RSS {r['rss_mb_start']:.1f} -> {r['rss_mb_end']:.1f} MB (max {r['rss_mb_max']:.1f}) "
                       f"after the first tenth of the run")
+            if r.get("breakdown"):
+                print("\n".join(format_breakdown(r["breakdown"], "    ")))
+                print(f"    {_gc_line(r['gc'])}")
     for key in ("probe_before", "probe_after"):
         if key in out:
             pr = out[key]
@@ -379,7 +411,15 @@ def run(args: argparse.Namespace) -> int:
             for r in c[key]:
                 fc = r["frame_to_command"]
                 print(f"    close path {key:3s}: p50 {fc['median_ms']:.1f} ms  p95 {fc['p95_ms']:.1f} ms  p99 "
-                      f"{fc['p99_ms']:.1f} ms; {r['frames']} frames, {r['dropped']} dropped, {r['scans']} depth scans")
+                      f"{fc['p99_ms']:.1f} ms; {r['frames']} frames, {r['dropped']} dropped, {r['scans']} depth scans; "
+                      f"frame step p50 {r['frame_step'].get('median_ms', float('nan')):.1f} p99 "
+                      f"{r['frame_step'].get('p99_ms', float('nan')):.1f} ms; {_gc_line(r['gc'])}")
+        prec = {r.get("precision_effective") for k in ("on", "off") for r in c[k]}
+        print(f"    detector precision in use: {', '.join(sorted(str(p) for p in prec))}")
+        for key in ("on", "off"):
+            if c["breakdown"].get(key, {}).get("n"):
+                print(f"    close path {key}, all its runs:")
+                print("\n".join(format_breakdown(c["breakdown"][key], "      ")))
     if "soak" in out:
         s = out["soak"]
         print(f"  soak: {s['sim_minutes']:.0f} simulated min in {s['wall_s']:.0f} s wall; RSS {s['rss_mb_start']:.1f} -> "

@@ -38,6 +38,7 @@ from rpfd.daemon.lock import RobotLock
 from rpfd.daemon.recorder import Recorder
 from rpfd.daemon.sdnotify import SdNotifier
 from rpfd.daemon.stages import ControlStep, Estimate, FrameStep, LatestQueue, build_stages, camera_model
+from rpfd.daemon.timing import FrameTiming, GcPauses
 from rpfd.errors import RpfdError
 from rpfd.mcaplog.writer import McapLogger
 from rpfd.priority import SOURCE_NICE, lower_thread_priority
@@ -67,6 +68,15 @@ def _freeze_startup_objects() -> None:
     minute, each one a frame late. Frozen, a full collection scans only what the run allocated."""
     gc.collect()
     gc.freeze()
+
+
+def _timed_read(src) -> Frame | None:
+    """``src.read()`` on the I/O thread, the time it took kept in the frame (``Frame.read_s``)."""
+    t0 = time.monotonic()
+    frame = src.read()
+    if frame is not None:
+        frame.read_s = time.monotonic() - t0
+    return frame
 
 
 class StopCause(Enum):
@@ -140,6 +150,9 @@ class Daemon:
         self.signal_number: int | None = None
         self._final_stop_logged = False
         self.live = None  # the live view (rpfd.mcaplog.live), with logging.live.enabled
+        # Where each frame's latency goes (rpfd.daemon.timing), on the real clock only: the simulated clock
+        # stands still while work runs, so its stages would all be 0.
+        self.gc_pauses = GcPauses() if not virtual_clock else None
 
     # -- stopping --------------------------------------------------------------
     @property
@@ -247,7 +260,7 @@ class Daemon:
         self.rec = Recorder(self.logger, camera, offset, calib)
         self.rec.calibration(loop.time())
         self.frame_step = FrameStep(self.stages, self.rec)
-        self.control = ControlStep(self.stages, self.rec)
+        self.control = ControlStep(self.stages, self.rec, gc_pauses=self.gc_pauses)
         if p.source.kind == "pixels":
             from rpfd.sim.pixels.world import PixelWorld
 
@@ -292,7 +305,7 @@ class Daemon:
         media0 = wall0 = prev_media = None
         while not self._stopping:
             try:
-                frame = await loop.run_in_executor(self._io, src.read)
+                frame = await loop.run_in_executor(self._io, _timed_read, src)
             except SourceError as e:
                 self.request_stop(StopCause.SOURCE_FAILED, e)
                 return
@@ -340,23 +353,34 @@ class Daemon:
             if self._record_error is not None:
                 raise self._record_error
             t_start = loop.time()
+            timing = None
+            if not self.virtual:
+                timing = FrameTiming(frame.index, frame.t, frame.read_s if frame.read_s is not None else math.nan)
+                timing.mark("dequeued", t_start)
             if frame.observations is not None:
+                if timing is not None:  # no perception: its stages are 0
+                    for m in ("perceive_start", "perceive_end", "perceived"):
+                        timing.mark(m, t_start)
                 fo = frame.observations
                 fo.t = frame.t
                 if fo.odom is None:
                     fo.odom = frame.odom
             else:
                 fo = await loop.run_in_executor(self._infer, step.perceive, frame.image, frame.t, frame.depth,
-                                                frame.depth_scale)
+                                                frame.depth_scale, timing)
+                if timing is not None:
+                    timing.mark("perceived", loop.time())
                 fo.odom = frame.odom
                 if self.world is not None:
                     self.world.name_target(fo)  # the simulated world names the person to follow
             if self.virtual:
                 target, tracks = step.track_only(fo)  # deterministic, costs no simulated time
             else:
-                target, tracks = await loop.run_in_executor(self._track, step.track_only, fo)
+                target, tracks = await loop.run_in_executor(self._track, step.track_only, fo, timing)
             now = loop.time()
-            self.latest = Estimate(target, frame.t, now, others=step.others(fo, target, tracks))
+            if timing is not None:
+                timing.mark("estimated", now)
+            self.latest = Estimate(target, frame.t, now, others=step.others(fo, target, tracks), timing=timing)
             self.estimate_latencies.append(now - frame.t)
             self._new_estimate.set()  # the control tick on it runs while the frame is logged below
             self.health.beat("frames", now, now - t_start)
@@ -554,6 +578,7 @@ class Daemon:
                 raise
             if not self.virtual:
                 _freeze_startup_objects()
+                self.gc_pauses.install()
             if self.sim:
                 tasks.append(asyncio.create_task(self._world_task(loop), name="world"))
             else:
@@ -584,6 +609,8 @@ class Daemon:
             for sig in signals:
                 loop.remove_signal_handler(sig)
             sys.setswitchinterval(switch0)
+            if self.gc_pauses is not None:
+                self.gc_pauses.remove()
             self.locks.release()
         summ = self.summary(loop.time() - clock0, time.monotonic() - wall0)
         return RunResult(self.exit_code, self.reason, summ, list(self.logger.stats.files) if self.logger else [],

@@ -118,6 +118,11 @@ class Recorder:
                 msg["ok"] = bool(status.ok)  # the one flag that says whether the wheels may be driven
             self.logger.log("/driver/status", self.ns(t), msg)
 
+    def frame_timing(self, t: float, timing: Any) -> None:
+        """A frame's latency breakdown (:class:`rpfd.daemon.timing.FrameTiming`), at its first command."""
+        if self.logger is not None:
+            self.logger.log("/diagnostics/frame_timing", self.ns(t), timing.to_json())
+
     def diagnostics(self, t: float, diag: dict) -> None:
         if self.logger is not None:
             self.logger.log("/diagnostics", self.ns(t), M.to_jsonable(diag))

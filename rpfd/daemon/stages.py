@@ -13,11 +13,13 @@ synchronous steps the pipeline's tasks (and ``rpfd replay``) run.
 from __future__ import annotations
 
 import asyncio
+import time
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
 from rpfd.control.safety import StopKind
+from rpfd.daemon.timing import FrameTiming, GcPauses
 from rpfd.geometry import CameraModel
 from rpfd.profile import Profile
 from rpfd.tracking.frames import bystanders_in_base
@@ -125,6 +127,7 @@ class Estimate:
     done_t: float  # when tracking finished
     used: bool = False  # already used by a control tick (for the frame-to-command latency)
     others: list[Bystander] = field(default_factory=list)  # the other tracked people, kept clear of
+    timing: FrameTiming | None = None  # the frame's way through the daemon (real clock only)
 
 
 class FrameStep:
@@ -142,13 +145,25 @@ class FrameStep:
 
             self.close_gate = CloseGate(stages.legs.cfg)
 
-    def perceive(self, image, t: float, depth=None, depth_scale: float | None = None) -> FrameObservations:
-        """Perception of one frame; with its depth image, the leg-height scan too while the close path is on."""
+    def perceive(self, image, t: float, depth=None, depth_scale: float | None = None,
+                 timing: FrameTiming | None = None) -> FrameObservations:
+        """Perception of one frame; with its depth image, the leg-height scan too while the close path is on.
+        ``timing``: the frame's timestamps, given the perception's start, end, parts and CPU time."""
         assert self.s.perception is not None, "perception stage not built (source gives detections)"
+        if timing is not None:
+            timing.mark("perceive_start")
+            cpu0 = time.thread_time()
         fo = self.s.perception.process(image, t)
         if depth is not None and self.close_gate is not None and self.close_gate.active(t):
+            t0 = time.monotonic()
             fo.scan = self.s.legs.scan(depth, depth_scale or 0.001)
             self.scans += 1
+            if timing is not None:
+                timing.parts["scan"] = time.monotonic() - t0
+        if timing is not None:
+            timing.parts.update(getattr(self.s.perception, "last_parts", {}))
+            timing.perceive_cpu_s = time.thread_time() - cpu0
+            timing.mark("perceive_end")
         return fo
 
     def track(self, fo: FrameObservations) -> TargetEstimate:
@@ -156,15 +171,21 @@ class FrameStep:
         self.record(fo, target, tracks)
         return target
 
-    def track_only(self, fo: FrameObservations) -> tuple[TargetEstimate, list]:
+    def track_only(self, fo: FrameObservations, timing: FrameTiming | None = None) -> tuple[TargetEstimate, list]:
         """Tracking + identification, without logging (the daemon publishes the estimate first,
         then logs it with :meth:`record`, on the same thread, before the next frame is tracked)."""
+        if timing is not None:
+            timing.mark("track_start")
+            cpu0 = time.thread_time()
         tracks = self.s.tracker.update(fo)
         target = self.s.identifier.update(fo, tracks)
         if self.close_gate is not None:
             self.close_gate.update(target)
         self.frames += 1
         self.last_tracks = tracks
+        if timing is not None:
+            timing.track_cpu_s = time.thread_time() - cpu0
+            timing.mark("track_end")
         return target, tracks
 
     @staticmethod
@@ -194,6 +215,8 @@ class ControlStep:
     stages: Stages
     recorder: Any
     latencies: deque = field(default_factory=lambda: deque(maxlen=100_000))  # recent frame->command, s
+    timings: deque = field(default_factory=lambda: deque(maxlen=100_000))  # their FrameTiming (real clock)
+    gc_pauses: GcPauses | None = None  # the collector's pauses, counted into each frame's timing
     ticks: int = 0
     stops: int = 0
     _last_estimate_t: float | None = None
@@ -211,6 +234,8 @@ class ControlStep:
                 est.used = True
                 latency = now - est.frame_t
                 self.latencies.append(latency)
+                if est.timing is not None:
+                    self._finish_timing(est.timing, now)
         cmd = s.controller.update(target, now, odom, others)
         d = s.safety.tick(s.driver, now, cmd, now)
         self.ticks += 1
@@ -220,3 +245,11 @@ class ControlStep:
         info = s.controller.info
         self.recorder.command(now, d.twist, reason, latency, mode=info.mode, yield_to=info.yield_to)
         return ControlResult(d.twist, reason, latency, d.stop, driver_error)
+
+    def _finish_timing(self, timing: FrameTiming, now: float) -> None:
+        """The frame's first command: its timing is complete, kept and logged."""
+        timing.mark("command", now)
+        if self.gc_pauses is not None:
+            timing.gc_s, timing.gc_count = self.gc_pauses.within(timing.arrival, now)
+        self.timings.append(timing)
+        self.recorder.frame_timing(now, timing)

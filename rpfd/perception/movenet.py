@@ -15,6 +15,8 @@ plausible body beyond a cut, which the tracker must not take as a seen joint.
 
 from __future__ import annotations
 
+import time
+
 import cv2
 import numpy as np
 
@@ -49,6 +51,7 @@ class MoveNetDetector(Detector):
         self.min_keypoint_score = float(min_keypoint_score)
         self.border_margin_px = float(border_margin_px)
         self._square: np.ndarray | None = None  # reused padding buffer
+        self.last_infer_s: float | None = None  # the last detect()'s network inference alone, s
 
     @classmethod
     def from_config(cls, cfg: PerceptionConfig) -> "MoveNetDetector":
@@ -115,5 +118,7 @@ class MoveNetDetector(Detector):
     def detect(self, image_bgr: np.ndarray) -> list[Detection]:
         width, height = check_image(image_bgr)
         x, scale = self.preprocess(image_bgr)
+        t0 = time.monotonic()
         raw = self.session.run(None, {self.input_name: x})[0]
+        self.last_infer_s = time.monotonic() - t0
         return self.decode(raw[0], width, height, scale)

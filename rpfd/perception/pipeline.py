@@ -8,6 +8,8 @@ Used by ``rpfd detect`` and by the daemon (source -> perception -> tracking).
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from rpfd.perception.appearance import AppearanceExtractor, create_appearance
@@ -26,11 +28,21 @@ class Perception:
             self.appearance = create_appearance(self.cfg)
         else:
             self.appearance = appearance or None
+        #: the last frame's parts, s: ``detect`` (the detector's whole call), ``infer`` (its network
+        #: inference alone, when the detector tells: ``last_infer_s``), ``appearance``
+        self.last_parts: dict[str, float] = {}
 
     def process(self, image_bgr: np.ndarray, t: float) -> FrameObservations:
+        t0 = time.monotonic()
         dets = self.detector.detect(image_bgr)
+        t1 = time.monotonic()
         if self.appearance is not None and dets:
             self.appearance.annotate(image_bgr, dets)
+        parts = {"detect": t1 - t0, "appearance": time.monotonic() - t1}
+        infer = getattr(self.detector, "last_infer_s", None)
+        if infer is not None:
+            parts["infer"] = infer
+        self.last_parts = parts
         h, w = image_bgr.shape[:2]
         return FrameObservations(t=float(t), detections=dets, image_size=(int(w), int(h)))
 

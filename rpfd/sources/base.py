@@ -39,6 +39,7 @@ class Frame:
     jpeg: bytes | None = None  # the compressed form when the source has it (logs): logged as is
     odom: Pose2D | None = None  # robot pose at capture when the source knows it (sim, logs); else the driver's
     name: str = ""  # file name / frame label (files, logs), for messages and overlays
+    read_s: float | None = None  # how long the source's read (and decode) of it took, set by the daemon, s
 
 
 class FrameSource(abc.ABC):
