@@ -32,6 +32,12 @@ def test_bench_pipeline_frames_json():
     fc = f["frame_to_command"]
     assert 0 < fc["median_ms"] <= fc["p95_ms"] <= fc["p99_ms"]
     assert 50 < f["rss_mb_start"] <= f["rss_mb_max"] and f["rss_mb_end"] <= f["rss_mb_max"]
+    # the per-frame breakdown: every commanded frame timed, the detector's inference inside its perception
+    b = f["breakdown"]
+    assert b["n"] == fc["n"] and b["total"]["p50"] == pytest.approx(fc["median_ms"], rel=1e-6)
+    st = b["stages"]
+    assert 0 < st["infer"]["p50"] <= st["detect"]["p50"] <= st["perceive"]["p50"]
+    assert f["precision_effective"] in ("bf16", "f32") and f["gc"]["collections"] >= 0
     for k in ("probe_before", "probe_after"):
         assert d[k]["n"] > 0
 
