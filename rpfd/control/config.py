@@ -94,9 +94,10 @@ class ControllerConfig(Section):
                                          "origin to the nearest obstacle point along the direction of travel, m: half "
                                          "the robot's length and a margin (the point is a surface, not a person's "
                                          "centre as for clear_distance_m)")
-    depth_stop_corridor_m: float = Field(0.5, gt=0, le=3.0, description="depth stop: obstacle points within this of "
+    depth_stop_corridor_m: float = Field(0.4, gt=0, le=3.0, description="depth stop: obstacle points within this of "
                                          "the line of travel (either side) are in the robot's path, m: half its width "
-                                         "and a margin (the line is straight: a turning robot sweeps a little more)")
+                                         "(Dingo ~0.26) and a margin; a gap narrower than twice this (a doorway) stops "
+                                         "the robot (the line is straight: a turning robot sweeps a little more)")
     occluded_sigmas: float = Field(
         2.0, ge=0, le=10.0, description="target occluded (coasting on the tracker's prediction): the approach "
         "limit of the minimum distance is planned as if the person were this many standard deviations of the "
