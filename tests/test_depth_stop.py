@@ -152,6 +152,17 @@ def test_an_obstacle_beside_the_path_does_not_slow_the_robot():
     assert all(m != "depth_stop" for m, _ in modes)
 
 
+def test_a_doorway_wider_than_the_corridor_does_not_stop_the_robot():
+    """A 0.9 m doorway (its frame's posts 0.45 m either side of the line of travel) is driven through with the
+    default half-width (0.4 m); with 0.5 m its posts are in the path and the robot stops 0.6 m before them."""
+    posts = [(1.5, -0.45), (1.5, 0.45)]
+    path, modes = drive(posts)
+    free, _ = drive([])
+    assert abs(path[-1][0] - free[-1][0]) < 1e-9 and all(m != "depth_stop" for m, _ in modes)
+    wide, modes = drive(posts, depth_stop_corridor_m=0.5)
+    assert max(p[0] for p in wide) < 1.5 - 0.55 and any(m == "depth_stop" for m, _ in modes)
+
+
 def test_moving_toward_an_obstacle_already_inside_brakes_at_once():
     """Something appears 0.5 m ahead of a robot moving at ~1 m/s (inside depth_stop_distance_m): the jerk
     limit is lifted, the robot decelerates at the full rate."""
