@@ -172,7 +172,7 @@ name: sim  # profile name, logged with every run
 #     enabled: false  # make a leg-height depth scan from the depth stream (needs depth: source.realsense.depth, or the simulated pixel world) and let the tracker locate close people from it
 #     active_range_m: 2.0  # the scan is made only while the target's estimate is nearer than this, or it was lost less than lost_hold_s ago nearer than this (the cost is spent only then)
 #     lost_hold_s: 3.0  # see active_range_m, s
-#     scan_while_moving: false  # also make the scan on every frame while the robot moves (its odometry between the last two frames faster than 0.02 m/s), wherever the target is: the controller's depth stop (controller.depth_stop) needs it to see what is in the robot's path (~1.5 ms a frame)
+#     scan_while_moving: false  # also make the scan on every frame while the robot moves (its odometry between the last two frames faster than 0.02 m/s), wherever the target is, and while the last scan showed an obstacle (a robot the depth stop has stopped keeps looking at what stopped it): the controller's depth stop (controller.depth_stop) needs it to see what is in the robot's path (~1.5 ms a frame)
 #     min_height_m: 0.08  # lowest point of the leg band above the ground, m (below: the floor, its depth noise)
 #     max_height_m: 1.0  # highest point of the leg band, m (about the hips: at 0.5-1 m the camera sees no higher)
 #     max_range_m: 2.5  # reach of the scan on the ground, m (stereo depth error grows as range squared)

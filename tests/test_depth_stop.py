@@ -218,6 +218,99 @@ def test_close_gate_scans_while_the_robot_moves_when_asked():
         assert not g.moving and not g.active(0.3)
 
 
+def test_the_gate_keeps_scanning_while_the_last_scan_showed_an_obstacle():
+    g = CloseGate(LegsConfig(enabled=True, active_range_m=2.0, scan_while_moving=True))
+    far = TargetEstimate(t=0.0, track_id=1, x=3.5, y=0.0)
+    g.update(far, Pose2D(0.0, 0.0, 0.0), 0.0)
+    g.update(far, Pose2D(0.05, 0.0, 0.0), 0.1)
+    g.obstacles_seen(True)
+    g.update(far, Pose2D(0.05, 0.0, 0.0), 0.2)  # stopped for it
+    assert not g.moving and g.active(0.3)
+    g.obstacles_seen(False)  # a scan shows the way clear: standing, no more scans
+    assert not g.active(0.3)
+    g.obstacles_seen(True)
+    assert not CloseGate(LegsConfig(enabled=True, scan_while_moving=False)).active(0.3)  # not without the option
+
+
+def run_gated(post, target=(4.0, 0.0), seconds=25.0):
+    """The controller and the scan's gate as the daemon couples them: a frame (15 fps) gets the scan if the gate
+    is active, the scan shows the standing obstacle ``post`` (world) when it is within 2 m ahead, the gate is then
+    updated with the frame's target (far: beyond active_range_m) and odometry, and told what the scan showed.
+    Returns the robot's x over time."""
+    ctl = FollowController(ControllerConfig(), "diff")
+    gate = CloseGate(LegsConfig(enabled=True, scan_while_moving=True))
+    pose, obs, xs = Pose2D(), [], []
+    for k in range(int(seconds / DT)):
+        t = k * DT
+        xb, yb = pose.to_base(*target)
+        tgt = TargetEstimate(t=t, track_id=1, x=xb, y=yb, vx=0.0, vy=0.0, state="tracking")
+        if k % 2 == 0:
+            scanned = gate.active(t)
+            p = pose.to_base(*post)
+            obs = [Obstacle(t=t, x=p[0], y=p[1])] if scanned and 0 < p[0] and math.hypot(*p) <= 2.0 else []
+            gate.update(tgt, Pose2D(pose.x, pose.y, pose.yaw), t)
+            if scanned:
+                gate.obstacles_seen(bool(obs))
+        cmd = ctl.update(tgt, t, Odometry(t, Pose2D(pose.x, pose.y, pose.yaw), Twist()), (), obs)
+        pose = Pose2D(pose.x + cmd.vx * DT, 0.0, 0.0)
+        xs.append(pose.x)
+    return xs
+
+
+def test_a_robot_stopped_for_an_obstacle_does_not_creep_into_it():
+    """The target stands 4 m ahead, something the detector does not see stands at 1.8 m: the robot stops
+    depth_stop_distance_m short and stays there. (Before: standing, the scan stopped, the obstacle vanished, the
+    robot drove on, scanned, braked: it crept from 0.58 m to 0.12 m of it in 25 s.)"""
+    xs = run_gated((1.8, 0.0))
+    d_s = ControllerConfig().depth_stop_distance_m
+    stop = next(i for i in range(1, len(xs)) if abs(xs[i] - xs[i - 1]) < 1e-6)
+    assert 1.8 - d_s - 0.15 <= xs[stop] <= 1.8 - d_s + 0.05
+    assert max(xs) - xs[stop] < 0.02, (xs[stop], max(xs))
+
+
+def test_frame_step_tells_the_gate_what_the_scan_showed(monkeypatch):
+    from rpfd.daemon import stages as stages_mod
+    from rpfd.daemon.stages import FrameStep, Stages
+
+    class Perception:
+        def process(self, image, t):
+            from rpfd.types import FrameObservations
+            return FrameObservations(t=t, detections=[], image_size=(640, 480))
+
+    class Tracker:
+        def update(self, fo):
+            return []
+
+    class Identifier:
+        def update(self, fo, tracks):
+            return TargetEstimate(t=fo.t, track_id=1, x=3.5, y=0.0)
+
+    class Scanner:
+        cfg = LegsConfig(enabled=True, scan_while_moving=True)
+        pts = legs_points(1.2, 0.0)
+
+        def scan(self, depth, scale):
+            return DepthScan(points=self.pts, max_range=2.5)
+
+    from test_legs import DINGO
+
+    st = Stages(camera=DINGO, tracker=Tracker(), identifier=Identifier(), controller=None, safety=None, driver=None,
+                perception=Perception(), legs=Scanner(), obstacles=ObstaclesConfig())
+    step = FrameStep(st, recorder=None)
+    depth = np.zeros((480, 640), np.uint16)
+    seen = []
+    for k, x in enumerate([0.0, 0.05, 0.1, 0.1, 0.1, 0.1, 0.1]):  # moves, stands from the 4th frame (k = 3)
+        fo = step.perceive(None, 0.1 * k, depth, 0.001)
+        fo.odom = Pose2D(x, 0.0, 0.0)
+        seen.append(fo.scan is not None)
+        target, tracks = step.track_only(fo)
+        step.obstacles(fo, target, tracks)
+        if k == 4:
+            Scanner.pts = np.zeros((0, 2))  # the obstacle has gone: this frame's scan shows the way clear
+    # scanned from the frame after it moved; standing, frame 4 (and 5) only because the scans showed the obstacle
+    assert seen == [False, False, True, True, True, True, False]
+
+
 # ---- obstacle motion -------------------------------------------------------------------------------------
 
 def test_legs_obstacles_get_their_velocity_in_odom_surfaces_none():

@@ -210,6 +210,8 @@ class FrameStep:
             return []
         obs = depth_obstacles(fo.scan, tracks, fo.odom, fo.t, target.track_id if target.found else None,
                               self.s.obstacles, self.s.camera.t_base[:2])
+        if self.close_gate is not None:  # a robot stopped for an obstacle keeps scanning (CloseGate)
+            self.close_gate.obstacles_seen(bool(obs))
         return self.obstacle_motion.update(obs, fo.odom, fo.t)
 
     def record(self, fo: FrameObservations, target: TargetEstimate, tracks: list,

@@ -85,8 +85,10 @@ class LegsConfig(Section):
     lost_hold_s: float = Field(3.0, ge=0, description="see active_range_m, s")
     scan_while_moving: bool = Field(
         False, description="also make the scan on every frame while the robot moves (its odometry between the last "
-                           "two frames faster than 0.02 m/s), wherever the target is: the controller's depth stop "
-                           "(controller.depth_stop) needs it to see what is in the robot's path (~1.5 ms a frame)")
+                           "two frames faster than 0.02 m/s), wherever the target is, and while the last scan showed an "
+                           "obstacle (a robot the depth stop has stopped keeps looking at what stopped it): the "
+                           "controller's depth stop (controller.depth_stop) needs it to see what is in the robot's "
+                           "path (~1.5 ms a frame)")
     min_height_m: float = Field(
         0.08, ge=0, description="lowest point of the leg band above the ground, m (below: the floor, its depth noise)")
     max_height_m: float = Field(

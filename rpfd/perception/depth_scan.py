@@ -110,7 +110,10 @@ MOVING_MPS = 0.02  # robot speed (odometry between two frames) above which it co
 
 class CloseGate:
     """When the close-range path runs: the target is close, or was lost close to the robot not long ago;
-    with ``scan_while_moving`` also while the robot moves (the depth stop's view of its path).
+    with ``scan_while_moving`` also while the robot moves (the depth stop's view of its path), and while
+    the last scan showed an obstacle (:meth:`obstacles_seen`: a robot the depth stop has stopped keeps
+    looking at what stopped it; without that the scan ended when the robot stood, the obstacle vanished
+    with it, the robot drove on, scanned again, braked: a creep of ~2 cm/s into a standing obstacle).
 
     ``update(target, odom, t)`` is given each frame's identification output (base_link estimate) and the
     frame's robot pose and time; ``active(t)`` says whether the next frame gets a depth scan. Before any
@@ -123,6 +126,7 @@ class CloseGate:
         self._found = False
         self._near = False
         self._moving = False
+        self._obstacle = False  # the last scan showed an obstacle (obstacles_seen)
         self._last_pose: tuple[float, float, float] | None = None  # (t, x, y) of the last frame with odometry
 
     def update(self, target, odom=None, t: float | None = None) -> None:
@@ -137,13 +141,18 @@ class CloseGate:
             elif last is None:
                 self._moving = False
 
+    def obstacles_seen(self, seen: bool) -> None:
+        """What the depth stop made of the last scan: ``seen`` = it had an obstacle (a cluster no track owns).
+        With ``scan_while_moving`` the scan goes on, the robot standing, until a scan shows none."""
+        self._obstacle = bool(seen)
+
     @property
     def moving(self) -> bool:
         """The robot moved between the last two frames (odometry)."""
         return self._moving
 
     def active(self, t: float) -> bool:
-        if self._near or (self.cfg.scan_while_moving and self._moving):
+        if self._near or (self.cfg.scan_while_moving and (self._moving or self._obstacle)):
             return True
         return (not self._found and self._near_t is not None
                 and float(t) - self._near_t <= self.cfg.lost_hold_s)
