@@ -68,6 +68,8 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #     fit_interval_frames: 4  # frames between two fits, all people together (a fit costs a few ms): with many people the fits queue, first fits first, instead of landing on most frames
 #     recenter: true  # after a refit scale the track's range by the change of the model's scale (and widen its std)
 #     average_fits: true  # the person's model is the inverse-variance mean of all their fits, not the latest alone
+#     depth_views: true  # a view whose range the depth scan measured (the person's legs, tracker.legs) joins the fit window without the sole: the range fixes the scale, so a person never seen whole (feet below the image at following distance) still gets their own model
+#     depth_view_min_cues: 2  # such a view needs at least this many of neck, hip, knee, head top seen
 #   ukf:  # UKF per person (paper III-C)
 #     accel_std: 1.0  # white-acceleration std of the constant-velocity model, m/s^2
 #     max_speed: 3.0  # person speeds above this are clamped, m/s

@@ -137,3 +137,35 @@ def test_combined_fits_weigh_by_inverse_variance():
     assert c.stature == pytest.approx((1.60 / 0.02**2 + 1.80 / 0.04**2) / (1 / 0.02**2 + 1 / 0.04**2))
     assert c.stature_std == 0.02 and c.fitted and c.n_frames == 20
     assert combine_fits([a]) is a
+
+
+def test_depth_measured_views_fix_the_scale_of_a_person_never_seen_whole():
+    # At following distance a low camera loses the feet below the image: no sole, no ankle, and the
+    # other rows alone leave the scale free (a taller person farther away looks the same). With the
+    # legs' range measured by depth (the view's anchor) the fit finds the person's own stature.
+    from dataclasses import replace
+
+    from rpfd.tracking.joints import ANKLE, BOTTOM
+    rng = np.random.default_rng(3)
+    stature, views = 1.55, []
+    while len(views) < 16:
+        x, y = rng.uniform(1.8, 2.4), rng.uniform(-0.3, 0.3)
+        d = render_person(CAM, x, y, stature, 0.5, rng=rng, kp_sigma=1.5, box_sigma=1.0)
+        if d is None:
+            continue
+        o = extract(d, (640, 480), CFG.joints)
+        valid = o.valid.copy()
+        valid[[ANKLE, BOTTOM]] = False  # the feet below the image border
+        o = replace(o, valid=valid)
+        if o.n_scale_cues < 2:
+            continue
+        cov = np.diag([0.08 ** 2, 0.05 ** 2])
+        xy = np.array([x, y]) + rng.multivariate_normal(np.zeros(2), cov)
+        views.append((o, xy, cov))
+    assert fit([o for o, _, _ in views]) is None  # no sole, no ankle: nothing fixes a location
+    f = fit([replace(o, anchor=(xy, cov)) for o, xy, cov in views])
+    assert f is not None and f.success
+    assert f.prior.stature == pytest.approx(stature, abs=0.04)  # the default is 1.70
+    np.testing.assert_allclose(f.prior.heights[:3], true_heights(stature)[:3], atol=0.04)
+    # The locations follow the depth fixes.
+    np.testing.assert_allclose(f.locations, np.array([xy for _, xy, _ in views]), atol=0.15)

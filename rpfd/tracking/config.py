@@ -112,6 +112,12 @@ class PriorConfig(Section):
         True, description="after a refit scale the track's range by the change of the model's scale (and widen its std)")
     average_fits: bool = Field(
         True, description="the person's model is the inverse-variance mean of all their fits, not the latest alone")
+    depth_views: bool = Field(
+        True, description="a view whose range the depth scan measured (the person's legs, tracker.legs) joins the fit "
+                          "window without the sole: the range fixes the scale, so a person never seen whole (feet "
+                          "below the image at following distance) still gets their own model")
+    depth_view_min_cues: int = Field(
+        2, ge=1, le=4, description="such a view needs at least this many of neck, hip, knee, head top seen")
 
     @model_validator(mode="after")
     def _check(self) -> "PriorConfig":

@@ -81,6 +81,9 @@ class JointObservation:
     full_body: bool
     box_height: float = 0.0
     edge_side: int = 0  # box cut on exactly one side: -1 = the left edge is whole, +1 = the right one, 0 = neither
+    # The person's ground point measured by depth this frame (their legs in the scan): (xy (2,), cov (2, 2)) in
+    # base_link, or None. Set only on the views a track's fit window keeps (it fixes the scale, as the sole does).
+    anchor: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def edge_valid(self) -> bool:
@@ -98,6 +101,12 @@ class JointObservation:
     def anchored(self) -> bool:
         """Usable by the prior fit: the sole is seen (it fixes the scale) with at least two joints."""
         return bool(self.valid[BOTTOM]) and self.n_joints >= 2
+
+    @property
+    def n_scale_cues(self) -> int:
+        """Cues whose rows a known range turns into heights: neck, hip, knee, head top. (The ankle is left
+        out: with a low camera it sits near the camera's height, where its row says nothing of it.)"""
+        return int(self.valid[[NECK, HIP, KNEE, TOP]].sum())
 
 
 def box_cut_flags(box: np.ndarray, width: int, height: int, margin: float) -> tuple[bool, bool, bool, bool]:

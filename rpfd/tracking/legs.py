@@ -90,14 +90,18 @@ def cluster_measurement(c: np.ndarray, origin: np.ndarray, cfg: LegsTrackingConf
 
 def legs_update(filters: list["GatedUKF"], scan: DepthScan, pose: Pose2D, origin: np.ndarray,
                 cfg: LegsTrackingConfig, gate_pair: float, point_u: np.ndarray | None = None,
-                columns: list[tuple[float, float] | None] | None = None) -> list[bool]:
+                columns: list[tuple[float, float] | None] | None = None,
+                fixes: list | None = None) -> list[bool]:
     """Update each filter (state [x, y, ..., vx, vy] in odom) whose legs are in the scan; which ones were.
 
     ``origin``: the camera's position on the ground in base_link (the scan's point of view).
     ``point_u``: the image column of each scan point; ``columns``: per filter, the (x1, x2) columns of the
     detection matched to it this frame (its legs are looked for under it), or None (anywhere near).
+    ``fixes``: a list, filled with each filter's accepted measurement (z, R) in base_link, or None.
     """
     out = [False] * len(filters)
+    if fixes is not None:
+        fixes[:] = [None] * len(filters)
     pts = np.asarray(scan.points, dtype=float).reshape(-1, 2)
     if not filters or len(pts) < cfg.min_points:
         return out
@@ -123,4 +127,6 @@ def legs_update(filters: list["GatedUKF"], scan: DepthScan, pose: Pose2D, origin
         zsig = odom_to_base_xy(sig[:, :2], pose)  # h(X): the sigma points in base_link
         acc = f.update(z, sig, zsig, R, 1, gate_pair, gate_pair)
         out[i] = bool(acc.any())
+        if fixes is not None and out[i]:
+            fixes[i] = (np.asarray(z, dtype=float).copy(), np.asarray(R, dtype=float).copy())
     return out

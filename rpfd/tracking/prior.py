@@ -13,10 +13,13 @@ steep only at close range, where the head is out of view, and it is that ray
 which fixes the scale: scaling every (h_j - gamma) and the range together leaves
 all other rays unchanged), jointly with the per-frame
 ground locations X_i (base_link of each frame; the camera is rigid on the base,
-so no odometry enters):
+so no odometry enters). A view whose ground point depth measured (the legs in the
+scan, d_i with covariance D_i: the set D) needs no sole: its measured range fixes
+the scale, which at following distance, feet below the image, nothing else does:
 
     min over {X_i}, M_J  of  sum_i sum_j rho( ||(p_ij - g(X_i + h_j N)) / sigma_ij||^2 )
                             + sum_i rho( ((f_x M_W / z_i - w_i) / (s_w w_i))^2 )
+                            + sum_{i in D} rho( (X_i - d_i)^T D_i^-1 (X_i - d_i) )
                             + sum_j ((h_j - r_j S) / (s_r S))^2 + ((S - S_0)/s_S)^2 + ((M_W - W_0)/s_W)^2
 
 with rho the robust loss (``soft_l1`` by default: one bad frame or an outlier
@@ -201,6 +204,10 @@ def fit_prior(
     # Starting locations: the sole ray on the ground plane (eq. 3 with h = 0), else the ankle.
     frames, xy0 = [], []
     for o in obs:
+        if o.anchor is not None:
+            frames.append(o)
+            xy0.append(np.asarray(o.anchor[0], dtype=float))
+            continue
         for j, h in ((BOTTOM, 0.0), (3, float(start.heights[3]))):
             if not o.valid[j]:
                 continue
@@ -236,6 +243,11 @@ def fit_prior(
     fx = cam.fx
     toward = noise.toward
     n_pix = len(vi)
+    # Depth-measured views: residual L_i^-1 (X_i - d_i), D_i = L_i L_i^T.
+    di = np.array([i for i, o in enumerate(frames) if o.anchor is not None], dtype=int)
+    if len(di):
+        d_xy = np.array([frames[i].anchor[0] for i in di], dtype=float)
+        d_Li = np.linalg.inv(np.linalg.cholesky(np.array([frames[i].anchor[1] for i in di], dtype=float)))
 
     def fun(p: np.ndarray) -> np.ndarray:
         S, hs, W = p[0], p[1:5], p[5]
@@ -249,11 +261,13 @@ def fit_prior(
             out.append((fx * W / np.maximum(zref, 1e-3) - wo) / sw)
         out.append((hs - r * S) / (cfg.ratio_sigma * S))
         out.append(np.array([(S - s0) / cfg.stature_sigma_m, (W - cfg.width_default_m) / cfg.width_sigma_m]))
+        if len(di):
+            out.append(np.einsum("kab,kb->ka", d_Li, xy[di] - d_xy).ravel())
         return np.concatenate(out)
 
     # Column of each cue's height in the parameter vector (sole: fixed at 0).
     hcol = np.array([1, 2, 3, 4, -1, 0])[vj]
-    m = 2 * n_pix + len(wi) + 4 + 2
+    m = 2 * n_pix + len(wi) + 4 + 2 + 2 * len(di)
     A = proj.A
     rowsp = np.arange(n_pix)
 
@@ -286,6 +300,8 @@ def fit_prior(
             Jm[r0 + j, 0] = -hs[j] / (cfg.ratio_sigma * S * S)
         Jm[r0 + 4, 0] = 1.0 / cfg.stature_sigma_m
         Jm[r0 + 5, 5] = 1.0 / cfg.width_sigma_m
+        for k, i in enumerate(di):
+            Jm[r0 + 6 + 2 * k:r0 + 8 + 2 * k, N_MODEL + 2 * i:N_MODEL + 2 * i + 2] = d_Li[k]
         return Jm
 
     lo, hi = _bounds(cfg, n)

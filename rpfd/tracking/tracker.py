@@ -111,6 +111,7 @@ class TrackerBase:
     def __init__(self, camera: CameraModel, cfg: TrackerConfig):
         self.camera = camera
         self.cfg = cfg
+        self.legs_fixes: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # this frame's depth fixes by track index
         c = cfg.ukf
         self.proj = CameraProjector(camera)
         self.points = MerweScaledSigmaPoints(self.n_state, alpha=c.alpha, beta=c.beta, kappa=c.kappa)
@@ -164,6 +165,10 @@ class TrackerBase:
     def end_frame(self, pose: Pose2D) -> None:
         """After the lifecycle of the frame."""
 
+    def on_legs_view(self, tr: TrackState, o: Any, fix: tuple[np.ndarray, np.ndarray], pose: Pose2D) -> None:
+        """A track its legs located this frame, matched to detection ``o``: ``fix`` is the legs' (z, R) in
+        base_link (the depth measurement of the person's ground point)."""
+
     def attach_to_legs(self, frame: FrameObservations, pose: Pose2D, located: set[int],
                        dets: list[tuple[int, Any]]) -> list[tuple[int, int]]:
         """Second association stage, for tracks located by their legs but matched to no detection: a
@@ -205,6 +210,7 @@ class TrackerBase:
         (``update``); the tracks it moved are projected again (``project``) from their new sigma points.
         """
         lc = self.cfg.legs
+        self.legs_fixes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         if frame.scan is None or not lc.enabled or not self.tracks:
             return set()
         point_u, columns = None, None
@@ -218,8 +224,10 @@ class TrackerBase:
             for ti, box in boxes.items():
                 b = np.asarray(box, dtype=float)
                 columns[ti] = (float(b[0]), float(b[2]))
+        fixes: list = []
         seen = legs_update([tr.ukf for tr in self.tracks], frame.scan, pose, self.camera.t_base[:2], lc,
-                           self.gate(2), point_u, columns)
+                           self.gate(2), point_u, columns, fixes)
+        self.legs_fixes = {i: f for i, f in enumerate(fixes) if f is not None}
         moved = [tr for tr, s in zip(self.tracks, seen) if s]
         if moved:
             for tr in moved:
@@ -241,6 +249,9 @@ class TrackerBase:
         # cues: at that range the view is cut (head, torso out of view) and the cut view's joints and width
         # misplace people by tens of cm, consistently, while depth measures the range itself.
         self.correct([(self.tracks[ti], obs[det_ids[dj]]) for ti, dj in pairs if ti not in legs], pose)
+        for ti, dj in pairs:
+            if ti in legs and ti in self.legs_fixes:
+                self.on_legs_view(self.tracks[ti], obs[det_ids[dj]], self.legs_fixes[ti], pose)
         for ti, dj in pairs:
             self._mark_matched(self.tracks[ti], det_ids[dj], frame.detections[det_ids[dj]])
         matched_t = {ti for ti, _ in pairs}

@@ -20,6 +20,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -81,6 +82,20 @@ class VisibleJointTracker(TrackerBase):
 
     def on_birth(self, tr: TrackState, o: JointObservation, used: int, pose: Pose2D) -> None:
         self._fuse([(tr, o, used)], pose)  # the cues but the one the track was started from
+
+    def on_legs_view(self, tr: TrackState, o: JointObservation, fix, pose: Pose2D) -> None:
+        """A view located by depth joins the fit window (``prior.depth_views``): its range, measured, fixes
+        the scale as the sole's ray does, so the image rows give the heights. The view's cues are not fused
+        (``update``): this feeds the model only."""
+        pc = self.cfg.prior
+        if not pc.depth_views or o.n_scale_cues < pc.depth_view_min_cues:
+            return
+        if tr.samples is None:
+            tr.samples = SampleWindow(pc)
+        xy, cov = fix
+        tr.samples.add(dataclasses.replace(o, anchor=(np.asarray(xy, dtype=float), np.asarray(cov, dtype=float))),
+                       float(np.hypot(xy[0], xy[1])))
+        tr.new_samples += 1
 
     def end_frame(self, pose: Pose2D) -> None:
         self._refit_priors(pose)
