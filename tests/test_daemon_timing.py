@@ -139,6 +139,8 @@ def test_the_daemon_times_every_frame_it_commands_on_and_logs_it(tmp_path):
         assert st["perceive"] == 0.0  # the source gives detections: no perception
         assert ft.read_s >= 0
     assert not d.gc_pauses.installed  # removed at the end of the run
+    # the tracker's model refits ran after each frame's estimate was out (off the frame-to-command path)
+    assert d.frame_step.defer and d.frame_step.deferred >= d.frame_step.frames - 1
     recs = [json.loads(m.data) for m in LogReader(res.log_files[0]).messages({"/diagnostics/frame_timing"})]
     assert len(recs) == len(timings)
     assert {r["index"] for r in recs} == {t.index for t in timings}
@@ -152,3 +154,13 @@ def test_the_virtual_clock_records_no_timings(tmp_path):
     res, d = run_sim(prof, driver=sim_driver(prof))
     assert res.exit_code == 0 and len(d.control.latencies) > 0
     assert len(d.control.timings) == 0 and d.gc_pauses is None
+    assert not d.frame_step.defer and d.frame_step.deferred == 0  # the sim's results stay those of the frame order
+
+
+def test_the_log_schema_names_every_stage():
+    from rpfd.mcaplog.messages import JSON_SCHEMAS, TOPICS
+
+    assert TOPICS["/diagnostics/frame_timing"] == ("rpfd.FrameTiming", "json")
+    props = JSON_SCHEMAS["rpfd.FrameTiming"]["properties"]
+    assert set(props["stages_ms"]["properties"]) == set(STAGES)
+    assert set(props) >= set(_timing(0, {}).to_json())

@@ -69,3 +69,31 @@ def test_a_method_of_hooks_tracks_confirms_and_deletes():
             assert k == 0 or np.trace(tracks[0].cov) > trace
             trace = np.trace(tracks[0].cov)
     assert tracks == []
+
+
+def test_deferred_refits_leave_the_next_frame_as_without_them():
+    """``update(defer=True)`` + ``finish_deferred()`` (the daemon: model refits after the estimate is out):
+    every frame's tracks equal the undeferred run's except the frames a refit happened in (reported
+    before it), and the frame after each of those is equal again: the state carried on is the same."""
+    from rpfd.sim.scenario import PRESETS, generate
+    from rpfd.tracking import make_tracker
+
+    seq = generate(PRESETS["dingo-pl"], seed=0)
+    a, b = make_tracker("visible-joint", seq.camera), make_tracker("visible-joint", seq.camera)
+    refit_frames, differ, n = [], [], 0
+    for k, fr in enumerate(seq.frames[:400]):
+        fits_before = sum(tr.n_fits for tr in b.tracks)
+        ta = a.update(fr)
+        tb = b.update(fr, defer=True)
+        assert sum(tr.n_fits for tr in b.tracks) == fits_before or not b.tracks  # nothing fitted yet
+        if b.finish_deferred() and sum(tr.n_fits for tr in b.tracks) > fits_before:
+            refit_frames.append(k)
+        pa = [(t.track_id, t.x, t.y, t.vx, t.vy) for t in ta]
+        pb = [(t.track_id, t.x, t.y, t.vx, t.vy) for t in tb]
+        if pa != pb:
+            differ.append(k)
+        n += 1
+        assert [(t.track_id, *t.ukf.x) for t in a.tracks] == [(t.track_id, *t.ukf.x) for t in b.tracks]
+    assert len(refit_frames) >= 2, refit_frames  # the sequence exercises refits
+    assert set(differ) <= set(refit_frames) and differ, (differ, refit_frames)
+    assert not b.finish_deferred()  # nothing left

@@ -260,6 +260,9 @@ class Daemon:
         self.rec = Recorder(self.logger, camera, offset, calib)
         self.rec.calibration(loop.time())
         self.frame_step = FrameStep(self.stages, self.rec)
+        # The tracker's model refits (7-20 ms CPU, a few per person) run after the frame's estimate is out,
+        # off the frame-to-command path (they were the slowest frames' largest stage).
+        self.frame_step.defer = not self.virtual
         self.control = ControlStep(self.stages, self.rec, gc_pauses=self.gc_pauses)
         if p.source.kind == "pixels":
             from rpfd.sim.pixels.world import PixelWorld

@@ -139,6 +139,10 @@ class FrameStep:
         self.frames = 0
         self.last_tracks: list = []
         self.scans = 0  # frames that got a leg-height depth scan (the close-range path active)
+        # The tracker's deferrable work (model refits) after the estimate is out, not before (``record``
+        # does it): the daemon on the real clock sets it. Trackers without it (plug-ins) are updated as usual.
+        self.defer = False
+        self.deferred = 0  # frames whose deferrable work ran after their estimate
         self.close_gate = None
         if stages.legs is not None:
             from rpfd.perception.depth_scan import CloseGate
@@ -177,7 +181,10 @@ class FrameStep:
         if timing is not None:
             timing.mark("track_start")
             cpu0 = time.thread_time()
-        tracks = self.s.tracker.update(fo)
+        if self.defer and hasattr(self.s.tracker, "finish_deferred"):
+            tracks = self.s.tracker.update(fo, defer=True)
+        else:
+            tracks = self.s.tracker.update(fo)
         target = self.s.identifier.update(fo, tracks)
         if self.close_gate is not None:
             self.close_gate.update(target)
@@ -194,9 +201,12 @@ class FrameStep:
         return bystanders_in_base(tracks, fo.odom, fo.t, target.track_id if target.found else None)
 
     def record(self, fo: FrameObservations, target: TargetEstimate, tracks: list) -> None:
-        """Log a frame's detections and estimate (what :meth:`track` logs)."""
+        """Log a frame's detections and estimate (what :meth:`track` logs); then the tracker's deferred work
+        of that frame (:attr:`defer`), before the next frame is tracked."""
         self.rec.observations(fo, target.box if target.found else None)
         self.rec.estimate(fo.t, target, tracks)
+        if self.defer and hasattr(self.s.tracker, "finish_deferred") and self.s.tracker.finish_deferred():
+            self.deferred += 1
 
 
 @dataclass

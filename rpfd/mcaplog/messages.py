@@ -36,6 +36,7 @@ TOPICS: dict[str, tuple[str, str]] = {
     "/tf": ("foxglove.FrameTransforms", "proto"),
     "/driver/status": ("rpfd.DriverStatus", "json"),
     "/diagnostics": ("rpfd.Diagnostics", "json"),
+    "/diagnostics/frame_timing": ("rpfd.FrameTiming", "json"),
     "/sim/truth": ("rpfd.SimTruth", "json"),
     "/sim/scene": ("foxglove.SceneUpdate", "proto"),
 }
@@ -69,6 +70,18 @@ JSON_SCHEMAS: dict[str, dict] = {
         "type": "object", "description": "velocity command sent to the driver (base_link) and why",
         "properties": {"t": _NUM, "vx": _NUM, "vy": _NUM, "wz": _NUM, "reason": {"type": "string"},
                        "latency_ms": _NUMN},
+    },
+    "rpfd.FrameTiming": {
+        "type": "object", "description": "where one frame's latency went (rpfd.daemon.timing), ms; "
+                                         "the stages add up to total_ms, the frame-to-command latency",
+        "properties": {"index": {"type": "integer"}, "total_ms": _NUMN,
+                       "stages_ms": {"type": "object", "properties": {k: _NUMN for k in (
+                           "queue", "infer_handoff", "perceive", "infer_return", "track_handoff", "track",
+                           "track_return", "command_wait")}},
+                       "parts_ms": {"type": "object", "properties": {k: _NUMN for k in (
+                           "detect", "infer", "appearance", "scan")}},
+                       "read_ms": _NUMN, "perceive_cpu_ms": _NUMN, "track_cpu_ms": _NUMN, "gc_ms": _NUMN,
+                       "gc_count": {"type": "integer"}},
     },
     "rpfd.Odometry": {"type": "object", "properties": {k: _NUM for k in ("t", "x", "y", "yaw", "vx", "vy", "wz")}},
     "rpfd.DepthScale": {"type": "object", "properties": {"t": _NUM, "metres_per_unit": _NUMN}},

@@ -27,7 +27,13 @@ the frame loop :meth:`TrackerBase.update` is the same for all:
    unless it lies within ``birth_min_dist_m`` of a track or overlaps the box of
    a track it gated with (no two tracks on one person); ``on_birth`` may then
    use the rest of the detection;
-7. ``end_frame(pose)``: per-frame work after the lifecycle (e.g. model refits).
+7. ``deferrable_work(pose)``: costly per-frame work whose result the next frame needs and this
+   frame's tracks can do without (the visible-joint tracker's model refits: a least-squares fit of
+   7-20 ms CPU a few times per person); then ``end_frame(pose)``: per-frame work after the lifecycle.
+   ``update(frame, defer=True)`` leaves ``deferrable_work`` to :meth:`TrackerBase.finish_deferred`,
+   which the daemon calls once the frame's estimate is out (off the frame-to-command path), or at
+   the latest to the start of the next ``update``: either way the next frame starts from the same
+   state as without ``defer``; only this frame's tracks are reported before that work.
 
 The methods: :class:`rpfd.tracking.visible_joint.VisibleJointTracker` (the paper's)
 and :class:`rpfd.tracking.single_joint.SingleJointTracker` (the baseline).
@@ -123,6 +129,7 @@ class TrackerBase:
         self.frame_pred: Any = None  # this frame's ``project`` of all tracks (in order), None without tracks
         self._close: dict[tuple[int, int], int] = {}
         self._fq_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._deferred_pose: Pose2D | None = None  # the pose of a frame whose deferrable work is still to do
 
     # -- hooks --------------------------------------------------------------------
     @property
@@ -161,8 +168,12 @@ class TrackerBase:
     def on_birth(self, tr: TrackState, o: Any, used: Any, pose: Pose2D) -> None:
         """A new track from ``o`` (``used``: what ``initiate`` took of it), before it is added."""
 
+    def deferrable_work(self, pose: Pose2D) -> None:
+        """Costly work at the end of the frame whose results only later frames need (model refits);
+        ``update(frame, defer=True)`` leaves it to :meth:`finish_deferred`."""
+
     def end_frame(self, pose: Pose2D) -> None:
-        """After the lifecycle of the frame."""
+        """After the lifecycle of the frame (and again after deferred work: must be repeatable)."""
 
     def attach_to_legs(self, frame: FrameObservations, pose: Pose2D, located: set[int],
                        dets: list[tuple[int, Any]]) -> list[tuple[int, int]]:
@@ -228,7 +239,19 @@ class TrackerBase:
         return {i for i, s in enumerate(seen) if s}
 
     # -- the frame ------------------------------------------------------------------
-    def update(self, frame: FrameObservations) -> list[Track]:
+    def finish_deferred(self) -> bool:
+        """Do the last ``update(defer=True)``'s deferrable work now; False when there was none."""
+        pose, self._deferred_pose = self._deferred_pose, None
+        if pose is None:
+            return False
+        self.deferrable_work(pose)
+        self.end_frame(pose)
+        return True
+
+    def update(self, frame: FrameObservations, *, defer: bool = False) -> list[Track]:
+        """One frame (the template above). ``defer``: the frame's deferrable work waits for
+        :meth:`finish_deferred` (or the next update); this frame's tracks are reported before it."""
+        self.finish_deferred()
         dt = self._dt(frame)
         pose = pose_or_identity(frame.odom)
         obs = self.observe(frame)
@@ -261,6 +284,10 @@ class TrackerBase:
         self._merge_duplicates()
         for di, gated in unmatched:
             self._birth(obs[di], di, frame, pose, gated)
+        if defer:
+            self._deferred_pose = pose
+        else:
+            self.deferrable_work(pose)
         self.end_frame(pose)
         for tr in self.tracks:
             tr.sigmas = None

@@ -12,10 +12,11 @@
   smallest range std given its pixel and height noise; the paper's neck > hip >
   knee > ankle order is what this gives when those noises are equal and the rays
   steep, but not for a joint at the camera's height), then the other cues fused;
-- ``end_frame``: per-person prior models refitted on windows of views where the sole
+- ``deferrable_work``: per-person prior models refitted on windows of views where the sole
   and at least two joints are seen (a legs-only view at close range pins the lower
   heights precisely, a far full view the upper ones) (:mod:`rpfd.tracking.prior`),
-  at most ``max_fits_per_frame`` per frame.
+  at most ``max_fits_per_frame`` per frame; the daemon runs it after the frame's estimate
+  is out (``update(defer=True)``); ``end_frame``: each track's body model from its prior.
 """
 
 from __future__ import annotations
@@ -82,8 +83,10 @@ class VisibleJointTracker(TrackerBase):
     def on_birth(self, tr: TrackState, o: JointObservation, used: int, pose: Pose2D) -> None:
         self._fuse([(tr, o, used)], pose)  # the cues but the one the track was started from
 
-    def end_frame(self, pose: Pose2D) -> None:
+    def deferrable_work(self, pose: Pose2D) -> None:
         self._refit_priors(pose)
+
+    def end_frame(self, pose: Pose2D) -> None:
         for tr in self.tracks:  # the model each track is located with: its fit, else the default
             tr.body = self._prior(tr).body()
 
