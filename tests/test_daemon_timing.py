@@ -164,3 +164,15 @@ def test_the_log_schema_names_every_stage():
     props = JSON_SCHEMAS["rpfd.FrameTiming"]["properties"]
     assert set(props["stages_ms"]["properties"]) == set(STAGES)
     assert set(props) >= set(_timing(0, {}).to_json())
+
+
+def test_effective_precision_is_what_the_sessions_run_at():
+    from types import SimpleNamespace as NS
+
+    from rpfd.perception.models import effective_precision
+
+    assert effective_precision(NS(session=NS(precision="f32"))) == "f32"  # bf16 asked, no AMX: f32
+    assert effective_precision(NS(session=NS(precision="bf16"))) == "bf16"
+    assert effective_precision(NS(session=object())) == "f32"  # ONNX Runtime: the model as written
+    assert effective_precision(NS(det=NS(precision="bf16"), pose=NS(precision="f32"))) == "bf16/f32"
+    assert effective_precision(object()) is None

@@ -86,8 +86,10 @@ def run(args: argparse.Namespace) -> int:
         return _print_size_recall(cfg, [int(x) for x in args.size_recall.split(",") if x], args.json)
     rss_start = peak_rss_mb()
     det = create_detector(cfg)
+    from rpfd.perception.models import effective_precision
+
     result: dict = {"detector": cfg.detector, "input_size": cfg.movenet.input_size, "threads": cfg.threads,
-                    "runtime": cfg.runtime, "precision": cfg.precision,
+                    "runtime": cfg.runtime, "precision": cfg.precision, "precision_effective": effective_precision(det),
                     "spin_threads": cfg.spin_threads, "load_average_start": os.getloadavg()[0], "cores": os.cpu_count(),
                     "source": "vtest.avi (real frames, resized)", "latency": {}, "appearance": {}}
     sizes = args.sizes.split(",")
@@ -153,7 +155,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
-    print(f"perception bench: detector {result['detector']} ({result['runtime']} {result['precision']}), "
+    eff = result["precision_effective"]
+    asked = result["precision"] + (f", runs {eff}: not on this CPU" if eff not in (None, result["precision"]) else "")
+    print(f"perception bench: detector {result['detector']} ({result['runtime']} {asked}), "
           f"input {result['input_size']}, "
           f"threads {result['threads']}, {args.frames} frames of {result['source']}; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")

@@ -96,9 +96,9 @@ def _run(daemon, virtual: bool, rss_every_s: float | None = None):
 def _effective_precision(d) -> str | None:
     """The precision the detector really runs at: OpenVINO runs ``bf16`` only where the CPU has it
     (AMX / AVX512-BF16), f32 elsewhere, whatever the profile asks."""
-    det = getattr(getattr(getattr(d, "stages", None), "perception", None), "detector", None)
-    sess = getattr(det, "session", None)
-    return getattr(sess, "precision", "f32") if sess is not None else None
+    from rpfd.perception.models import effective_precision
+
+    return effective_precision(getattr(getattr(getattr(d, "stages", None), "perception", None), "detector", None))
 
 
 def _frame_step_ms(d) -> dict:

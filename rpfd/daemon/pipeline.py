@@ -256,6 +256,12 @@ class Daemon:
                                    depth_camera=depth_camera)
         if self.stages.perception is not None:
             await loop.run_in_executor(self._infer, self.stages.perception.warmup, camera.width, camera.height)
+            from rpfd.perception.models import effective_precision
+
+            eff = effective_precision(self.stages.perception.detector)
+            if p.perception.runtime == "openvino" and eff is not None and eff != p.perception.precision:
+                # e.g. bf16 asked on a CPU without AMX / AVX512-BF16: about 2x the inference time of bf16
+                log.info("perception.precision %s: this CPU runs the detector at %s", p.perception.precision, eff)
         offset = 0.0 if self.virtual else time.time() - loop.time()
         self.rec = Recorder(self.logger, camera, offset, calib)
         self.rec.calibration(loop.time())

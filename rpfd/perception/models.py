@@ -109,6 +109,15 @@ def model_path(name: str, configured: str | os.PathLike | None = None) -> Path:
     return p
 
 
+def effective_precision(detector) -> str | None:
+    """The precision a detector's sessions really run at: an OpenVINO session asked for ``bf16`` runs
+    f32 where the CPU has no AMX / AVX512-BF16 (``OpenVinoSession.precision``); ONNX Runtime runs the
+    model as written (f32). None for a detector without sessions (plug-ins, fakes)."""
+    sessions = [getattr(detector, n, None) for n in ("session", "det", "pose")]
+    precs = {getattr(s, "precision", "f32") for s in sessions if s is not None}
+    return "/".join(sorted(precs)) if precs else None
+
+
 def open_onnx(path: str | os.PathLike, threads: int = 2, spin: bool = False, runtime: str = "onnxruntime",
               precision: str = "f32"):
     """An inference session on the CPU; a missing/truncated/wrong file is a ModelError naming it.
