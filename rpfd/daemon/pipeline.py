@@ -386,10 +386,12 @@ class Daemon:
                 target, tracks = step.track_only(fo)  # deterministic, costs no simulated time
             else:
                 target, tracks = await loop.run_in_executor(self._track, step.track_only, fo, timing)
+            obstacles = step.obstacles(fo, target, tracks)  # the depth stop's input (~0.02-0.2 ms)
             now = loop.time()
             if timing is not None:
                 timing.mark("estimated", now)
-            self.latest = Estimate(target, frame.t, now, others=step.others(fo, target, tracks), timing=timing)
+            self.latest = Estimate(target, frame.t, now, others=step.others(fo, target, tracks), obstacles=obstacles,
+                                   timing=timing)
             self.estimate_latencies.append(now - frame.t)
             self._new_estimate.set()  # the control tick on it runs while the frame is logged below
             self.health.beat("frames", now, now - t_start)
@@ -399,10 +401,10 @@ class Daemon:
             # tracking thread (FIFO: done before the next frame is tracked, the tracks untouched until
             # then); the frame counts as handled (frames.join(), source end) once it is logged.
             if self.virtual:
-                step.record(fo, target, tracks)
+                step.record(fo, target, tracks, obstacles)
                 self._frame_handled(None)
             else:
-                rec = loop.run_in_executor(self._track, step.record, fo, target, tracks)
+                rec = loop.run_in_executor(self._track, step.record, fo, target, tracks, obstacles)
                 rec.add_done_callback(self._frame_handled)
 
     def _frame_handled(self, rec: asyncio.Future | None) -> None:
