@@ -256,10 +256,19 @@ class Daemon:
                                    depth_camera=depth_camera)
         if self.stages.perception is not None:
             await loop.run_in_executor(self._infer, self.stages.perception.warmup, camera.width, camera.height)
+            from rpfd.perception.models import effective_precision
+
+            eff = effective_precision(self.stages.perception.detector)
+            if p.perception.runtime == "openvino" and eff is not None and eff != p.perception.precision:
+                # e.g. bf16 asked on a CPU without AMX / AVX512-BF16: about 2x the inference time of bf16
+                log.info("perception.precision %s: this CPU runs the detector at %s", p.perception.precision, eff)
         offset = 0.0 if self.virtual else time.time() - loop.time()
         self.rec = Recorder(self.logger, camera, offset, calib)
         self.rec.calibration(loop.time())
         self.frame_step = FrameStep(self.stages, self.rec)
+        # The tracker's model refits (7-20 ms CPU, a few per person) run after the frame's estimate is out,
+        # off the frame-to-command path (they were the slowest frames' largest stage).
+        self.frame_step.defer = not self.virtual
         self.control = ControlStep(self.stages, self.rec, gc_pauses=self.gc_pauses)
         if p.source.kind == "pixels":
             from rpfd.sim.pixels.world import PixelWorld
