@@ -94,7 +94,8 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #     use_joint_rows: true  # also compare the visible joints' image rows with the track's predicted rows (its prior heights): tells a person crossing close in front, box cut at top and bottom, from the far person behind
 #     birth_iou: 0.3  # an unmatched detection overlapping a track's box above this IoU spawns no track
 #     birth_min_dist_m: 0.35  # an unmatched detection located closer than this to a track spawns no track, m
-#     min_score: 0.2  # detections with a lower score are ignored
+#     min_score: 0.2  # detections with a lower score are ignored ...
+#     depth_min_score: 0.15  # ... unless their score is at least this and the depth scan shows legs under their box (tracker.legs): a person close in front, seen from behind or cut by the border, scores low (0.15-0.2 measured at 1.2 m from behind)
 #   lifecycle:  # track birth / deletion
 #     confirm_hits: 3  # hits needed before a track is confirmed
 #     coast_s: 1.5  # a confirmed track unseen (occluded, missed by the detector, out of view) is kept for less than this, predicted with its covariance growing, and re-associated under its id when the person re-appears near the prediction; unseen this long, it is deleted, s

@@ -373,3 +373,35 @@ def test_two_people_side_by_side_stay_two_tracks_each_on_its_own_legs(method):
     ys = sorted(tr.y for tr in tracks)
     assert abs(ys[0] + 0.25) < 0.12 and abs(ys[1] - 0.25) < 0.12, ys
     assert all(abs(tr.x - 1.7) < 0.15 for tr in tracks), [tr.x for tr in tracks]
+
+
+def test_a_low_scored_person_close_in_front_is_tracked_when_depth_shows_their_legs():
+    """A person standing 1.2 m in front, seen from behind, scores 0.15-0.2 (below association.min_score):
+    with their legs in the scan under the box the detection is kept and tracked; with no scan, or with a
+    second person's box overlapping it, it is not (its cut view would be the identifier's evidence)."""
+    from dataclasses import replace
+
+    from rpfd.tracking import make_tracker
+    from rpfd.tracking.config import TrackerConfig
+    from rpfd.tracking.synthetic import render_person
+
+    sc = DepthScanner(LegsConfig(enabled=True), DINGO)
+    scan = sc.scan(depth_image(DINGO, legs=[(1.2, 0.1), (1.2, -0.1)]), 0.001)
+    low = replace(render_person(DINGO, 1.2, 0.0), score=0.17)
+    behind = replace(render_person(DINGO, 5.0, 0.1), score=0.5)  # a far person whose box lies inside the near one
+
+    def run(dets, scan):
+        trk = make_tracker("visible-joint", DINGO, TrackerConfig())
+        tracks = []
+        for k in range(6):
+            tracks = trk.update(FrameObservations(t=0.1 * k, detections=dets, odom=Pose2D(), image_size=(640, 480),
+                                                  scan=scan))
+        return tracks
+
+    tracks = run([low], scan)
+    assert len(tracks) == 1 and tracks[0].confirmed and abs(tracks[0].x - 1.2) < 0.2, tracks
+    assert run([low], None) == []
+    both = run([low, behind], scan)
+    assert both and all(tr.detection_index != 0 for tr in both), both
+    # Scored below depth_min_score: dropped whatever the scan shows.
+    assert run([replace(low, score=0.1)], scan) == []

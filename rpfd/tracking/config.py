@@ -168,7 +168,11 @@ class AssociationConfig(Section):
         0.3, ge=0.0, le=1.0, description="an unmatched detection overlapping a track's box above this IoU spawns no track")
     birth_min_dist_m: float = Field(
         0.35, ge=0.0, le=5.0, description="an unmatched detection located closer than this to a track spawns no track, m")
-    min_score: float = Field(0.2, ge=0.0, le=1.0, description="detections with a lower score are ignored")
+    min_score: float = Field(0.2, ge=0.0, le=1.0, description="detections with a lower score are ignored ...")
+    depth_min_score: float = Field(
+        0.15, ge=0.0, le=1.0, description="... unless their score is at least this and the depth scan shows legs "
+        "under their box (tracker.legs): a person close in front, seen from behind or cut by the border, scores "
+        "low (0.15-0.2 measured at 1.2 m from behind)")
 
 
 class LifecycleConfig(Section):

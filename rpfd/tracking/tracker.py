@@ -55,7 +55,7 @@ from rpfd.tracking.association import assign
 from rpfd.tracking.config import TrackerConfig
 from rpfd.tracking.frames import pose_or_identity
 from rpfd.tracking.joints import JointObservation, extract_all, validate
-from rpfd.tracking.legs import legs_update
+from rpfd.tracking.legs import leg_cluster, legs_update
 from rpfd.tracking.measurement import CameraProjector
 from rpfd.tracking.prior import PersonPrior, SampleWindow
 from rpfd.tracking.ukf import GateTable, GatedUKF, constant_velocity, predict_batch
@@ -106,6 +106,17 @@ class TrackState:
             box=None if self.box is None else self.box.copy(), detection_index=self.detection_index,
             feature=self.feature, keypoints=self.keypoints, body=self.body, parts=self.parts,
         )
+
+
+def _overlap_of_smaller(a, b) -> float:
+    """Intersection of two boxes (x1, y1, x2, y2) over the smaller one's area."""
+    w = min(float(a[2]), float(b[2])) - max(float(a[0]), float(b[0]))
+    h = min(float(a[3]), float(b[3])) - max(float(a[1]), float(b[1]))
+    if w <= 0 or h <= 0:
+        return 0.0
+    small = min((float(a[2]) - float(a[0])) * (float(a[3]) - float(a[1])),
+                (float(b[2]) - float(b[0])) * (float(b[3]) - float(b[1])))
+    return w * h / small if small > 0 else 0.0
 
 
 class TrackerBase:
@@ -225,12 +236,9 @@ class TrackerBase:
         if frame.scan is None or not lc.enabled or not self.tracks:
             return set()
         point_u, columns = None, None
-        pts = np.asarray(frame.scan.points, dtype=float).reshape(-1, 2)
-        if boxes and len(pts):
-            # Image column of each scan point at knee height (the camera has no roll: the column hardly
-            # depends on the height), and the matched detections' columns.
-            uv = self.camera.project_base(np.c_[pts, np.full(len(pts), 0.3)])
-            point_u = np.where(np.isfinite(uv[:, 0]), uv[:, 0], -np.inf)
+        if boxes:
+            _, point_u = self._scan_columns(frame)
+        if point_u is not None:
             columns = [None] * len(self.tracks)
             for ti, box in boxes.items():
                 b = np.asarray(box, dtype=float)
@@ -245,6 +253,37 @@ class TrackerBase:
                 tr.legs_seen = True
             self.project(moved, np.array([tr.ukf.sigma_points() for tr in moved]), pose)
         return {i for i, s in enumerate(seen) if s}
+
+    def _scan_columns(self, frame: FrameObservations) -> tuple[np.ndarray, np.ndarray | None]:
+        """The frame's scan points (N, 2) in base_link and the image column of each (None: no points).
+        The column is taken at knee height: the camera has no roll, so it hardly depends on the height."""
+        pts = np.asarray(frame.scan.points, dtype=float).reshape(-1, 2)
+        if not len(pts):
+            return pts, None
+        uv = self.camera.project_base(np.c_[pts, np.full(len(pts), 0.3)])
+        return pts, np.where(np.isfinite(uv[:, 0]), uv[:, 0], -np.inf)
+
+    def legs_under_boxes(self, frame: FrameObservations, boxes: list) -> list[bool]:
+        """For each box (x1, y1, x2, y2): the depth scan shows free-standing legs under it (a cluster of the
+        scan points in its columns, :func:`rpfd.tracking.legs.leg_cluster` from the nearest of them)."""
+        lc = self.cfg.legs
+        out = [False] * len(boxes)
+        if frame.scan is None or not lc.enabled or not boxes:
+            return out
+        pts, point_u = self._scan_columns(frame)
+        if point_u is None:
+            return out
+        rng = np.hypot(pts[:, 0], pts[:, 1])
+        for i, box in enumerate(boxes):
+            x1, x2 = float(box[0]), float(box[2])
+            m = lc.box_margin * (x2 - x1)
+            sel = (point_u >= x1 - m) & (point_u <= x2 + m) & (rng <= lc.max_range_m)
+            if sel.sum() < lc.min_points:
+                continue
+            cand = pts[sel]
+            start = cand[int(np.argmin(rng[sel]))]  # the legs are the nearest surface under a close person
+            out[i] = leg_cluster(cand, (float(start[0]), float(start[1])), lc) is not None
+        return out
 
     # -- the frame ------------------------------------------------------------------
     def finish_deferred(self) -> bool:
@@ -311,8 +350,19 @@ class TrackerBase:
     def joint_observations(self, frame: FrameObservations) -> list[JointObservation | None]:
         """Joint observations of the frame's detections, None where the detection score is too low."""
         size = tuple(frame.image_size) if frame.image_size is not None else (self.camera.width, self.camera.height)
-        amin = self.cfg.association.min_score
-        keep = [i for i, d in enumerate(frame.detections) if float(d.score) >= amin]
+        ac = self.cfg.association
+        keep = [i for i, d in enumerate(frame.detections) if float(d.score) >= ac.min_score]
+        low = [i for i, d in enumerate(frame.detections) if ac.depth_min_score <= float(d.score) < ac.min_score]
+        if low and frame.scan is not None:
+            # A person close in front, seen from behind or cut by the border, scores low; depth showing their
+            # legs under the box confirms them (a second stage for low scores, as ByteTrack's, with evidence).
+            # Only an isolated box: overlapping another person's, its cut view would be the identifier's
+            # (poor) appearance evidence exactly where two people must be told apart.
+            low = [i for i in low if not any(j != i and _overlap_of_smaller(frame.detections[i].box,
+                                                                            frame.detections[j].box) > 0.3
+                                             for j in range(len(frame.detections)))]
+            ok = self.legs_under_boxes(frame, [frame.detections[i].box for i in low])
+            keep = sorted(keep + [i for i, k in zip(low, ok) if k])
         obs: list[JointObservation | None] = [None] * len(frame.detections)
         for i, o in zip(keep, extract_all([frame.detections[i] for i in keep], size, self.cfg.joints)):
             obs[i] = o
