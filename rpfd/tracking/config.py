@@ -112,6 +112,12 @@ class PriorConfig(Section):
         True, description="after a refit scale the track's range by the change of the model's scale (and widen its std)")
     average_fits: bool = Field(
         True, description="the person's model is the inverse-variance mean of all their fits, not the latest alone")
+    depth_views: bool = Field(
+        True, description="a view whose range the depth scan measured (the person's legs, tracker.legs) joins the fit "
+                          "window without the sole: the range fixes the scale, so a person never seen whole (feet "
+                          "below the image at following distance) still gets their own model")
+    depth_view_min_cues: int = Field(
+        2, ge=1, le=4, description="such a view needs at least this many of neck, hip, knee, head top seen")
 
     @model_validator(mode="after")
     def _check(self) -> "PriorConfig":
@@ -162,7 +168,11 @@ class AssociationConfig(Section):
         0.3, ge=0.0, le=1.0, description="an unmatched detection overlapping a track's box above this IoU spawns no track")
     birth_min_dist_m: float = Field(
         0.35, ge=0.0, le=5.0, description="an unmatched detection located closer than this to a track spawns no track, m")
-    min_score: float = Field(0.2, ge=0.0, le=1.0, description="detections with a lower score are ignored")
+    min_score: float = Field(0.2, ge=0.0, le=1.0, description="detections with a lower score are ignored ...")
+    depth_min_score: float = Field(
+        0.15, ge=0.0, le=1.0, description="... unless their score is at least this and the depth scan shows legs "
+        "under their box (tracker.legs): a person close in front, seen from behind or cut by the border, scores "
+        "low (0.15-0.2 measured at 1.2 m from behind)")
 
 
 class LifecycleConfig(Section):

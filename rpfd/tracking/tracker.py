@@ -27,7 +27,13 @@ the frame loop :meth:`TrackerBase.update` is the same for all:
    unless it lies within ``birth_min_dist_m`` of a track or overlaps the box of
    a track it gated with (no two tracks on one person); ``on_birth`` may then
    use the rest of the detection;
-7. ``end_frame(pose)``: per-frame work after the lifecycle (e.g. model refits).
+7. ``deferrable_work(pose)``: costly per-frame work whose result the next frame needs and this
+   frame's tracks can do without (the visible-joint tracker's model refits: a least-squares fit of
+   7-20 ms CPU a few times per person); then ``end_frame(pose)``: per-frame work after the lifecycle.
+   ``update(frame, defer=True)`` leaves ``deferrable_work`` to :meth:`TrackerBase.finish_deferred`,
+   which the daemon calls once the frame's estimate is out (off the frame-to-command path), or at
+   the latest to the start of the next ``update``: either way the next frame starts from the same
+   state as without ``defer``; only this frame's tracks are reported before that work.
 
 The methods: :class:`rpfd.tracking.visible_joint.VisibleJointTracker` (the paper's)
 and :class:`rpfd.tracking.single_joint.SingleJointTracker` (the baseline).
@@ -49,7 +55,7 @@ from rpfd.tracking.association import assign
 from rpfd.tracking.config import TrackerConfig
 from rpfd.tracking.frames import pose_or_identity
 from rpfd.tracking.joints import JointObservation, extract_all, validate
-from rpfd.tracking.legs import legs_update
+from rpfd.tracking.legs import leg_cluster, legs_update
 from rpfd.tracking.measurement import CameraProjector
 from rpfd.tracking.prior import PersonPrior, SampleWindow
 from rpfd.tracking.ukf import GateTable, GatedUKF, constant_velocity, predict_batch
@@ -102,6 +108,17 @@ class TrackState:
         )
 
 
+def _overlap_of_smaller(a, b) -> float:
+    """Intersection of two boxes (x1, y1, x2, y2) over the smaller one's area."""
+    w = min(float(a[2]), float(b[2])) - max(float(a[0]), float(b[0]))
+    h = min(float(a[3]), float(b[3])) - max(float(a[1]), float(b[1]))
+    if w <= 0 or h <= 0:
+        return 0.0
+    small = min((float(a[2]) - float(a[0])) * (float(a[3]) - float(a[1])),
+                (float(b[2]) - float(b[0])) * (float(b[3]) - float(b[1])))
+    return w * h / small if small > 0 else 0.0
+
+
 class TrackerBase:
     """The template (module docstring). Subclasses set ``method`` and ``n_state`` and implement the hooks."""
 
@@ -111,6 +128,7 @@ class TrackerBase:
     def __init__(self, camera: CameraModel, cfg: TrackerConfig):
         self.camera = camera
         self.cfg = cfg
+        self.legs_fixes: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # this frame's depth fixes by track index
         c = cfg.ukf
         self.proj = CameraProjector(camera)
         self.points = MerweScaledSigmaPoints(self.n_state, alpha=c.alpha, beta=c.beta, kappa=c.kappa)
@@ -123,6 +141,7 @@ class TrackerBase:
         self.frame_pred: Any = None  # this frame's ``project`` of all tracks (in order), None without tracks
         self._close: dict[tuple[int, int], int] = {}
         self._fq_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._deferred_pose: Pose2D | None = None  # the pose of a frame whose deferrable work is still to do
 
     # -- hooks --------------------------------------------------------------------
     @property
@@ -161,8 +180,16 @@ class TrackerBase:
     def on_birth(self, tr: TrackState, o: Any, used: Any, pose: Pose2D) -> None:
         """A new track from ``o`` (``used``: what ``initiate`` took of it), before it is added."""
 
+    def deferrable_work(self, pose: Pose2D) -> None:
+        """Costly work at the end of the frame whose results only later frames need (model refits);
+        ``update(frame, defer=True)`` leaves it to :meth:`finish_deferred`."""
+
     def end_frame(self, pose: Pose2D) -> None:
-        """After the lifecycle of the frame."""
+        """After the lifecycle of the frame (and again after deferred work: must be repeatable)."""
+
+    def on_legs_view(self, tr: TrackState, o: Any, fix: tuple[np.ndarray, np.ndarray], pose: Pose2D) -> None:
+        """A track its legs located this frame, matched to detection ``o``: ``fix`` is the legs' (z, R) in
+        base_link (the depth measurement of the person's ground point)."""
 
     def attach_to_legs(self, frame: FrameObservations, pose: Pose2D, located: set[int],
                        dets: list[tuple[int, Any]]) -> list[tuple[int, int]]:
@@ -205,21 +232,21 @@ class TrackerBase:
         (``update``); the tracks it moved are projected again (``project``) from their new sigma points.
         """
         lc = self.cfg.legs
+        self.legs_fixes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         if frame.scan is None or not lc.enabled or not self.tracks:
             return set()
         point_u, columns = None, None
-        pts = np.asarray(frame.scan.points, dtype=float).reshape(-1, 2)
-        if boxes and len(pts):
-            # Image column of each scan point at knee height (the camera has no roll: the column hardly
-            # depends on the height), and the matched detections' columns.
-            uv = self.camera.project_base(np.c_[pts, np.full(len(pts), 0.3)])
-            point_u = np.where(np.isfinite(uv[:, 0]), uv[:, 0], -np.inf)
+        if boxes:
+            _, point_u = self._scan_columns(frame)
+        if point_u is not None:
             columns = [None] * len(self.tracks)
             for ti, box in boxes.items():
                 b = np.asarray(box, dtype=float)
                 columns[ti] = (float(b[0]), float(b[2]))
+        fixes: list = []
         seen = legs_update([tr.ukf for tr in self.tracks], frame.scan, pose, self.camera.t_base[:2], lc,
-                           self.gate(2), point_u, columns)
+                           self.gate(2), point_u, columns, fixes)
+        self.legs_fixes = {i: f for i, f in enumerate(fixes) if f is not None}
         moved = [tr for tr, s in zip(self.tracks, seen) if s]
         if moved:
             for tr in moved:
@@ -227,8 +254,51 @@ class TrackerBase:
             self.project(moved, np.array([tr.ukf.sigma_points() for tr in moved]), pose)
         return {i for i, s in enumerate(seen) if s}
 
+    def _scan_columns(self, frame: FrameObservations) -> tuple[np.ndarray, np.ndarray | None]:
+        """The frame's scan points (N, 2) in base_link and the image column of each (None: no points).
+        The column is taken at knee height: the camera has no roll, so it hardly depends on the height."""
+        pts = np.asarray(frame.scan.points, dtype=float).reshape(-1, 2)
+        if not len(pts):
+            return pts, None
+        uv = self.camera.project_base(np.c_[pts, np.full(len(pts), 0.3)])
+        return pts, np.where(np.isfinite(uv[:, 0]), uv[:, 0], -np.inf)
+
+    def legs_under_boxes(self, frame: FrameObservations, boxes: list) -> list[bool]:
+        """For each box (x1, y1, x2, y2): the depth scan shows free-standing legs under it (a cluster of the
+        scan points in its columns, :func:`rpfd.tracking.legs.leg_cluster` from the nearest of them)."""
+        lc = self.cfg.legs
+        out = [False] * len(boxes)
+        if frame.scan is None or not lc.enabled or not boxes:
+            return out
+        pts, point_u = self._scan_columns(frame)
+        if point_u is None:
+            return out
+        rng = np.hypot(pts[:, 0], pts[:, 1])
+        for i, box in enumerate(boxes):
+            x1, x2 = float(box[0]), float(box[2])
+            m = lc.box_margin * (x2 - x1)
+            sel = (point_u >= x1 - m) & (point_u <= x2 + m) & (rng <= lc.max_range_m)
+            if sel.sum() < lc.min_points:
+                continue
+            cand = pts[sel]
+            start = cand[int(np.argmin(rng[sel]))]  # the legs are the nearest surface under a close person
+            out[i] = leg_cluster(cand, (float(start[0]), float(start[1])), lc) is not None
+        return out
+
     # -- the frame ------------------------------------------------------------------
-    def update(self, frame: FrameObservations) -> list[Track]:
+    def finish_deferred(self) -> bool:
+        """Do the last ``update(defer=True)``'s deferrable work now; False when there was none."""
+        pose, self._deferred_pose = self._deferred_pose, None
+        if pose is None:
+            return False
+        self.deferrable_work(pose)
+        self.end_frame(pose)
+        return True
+
+    def update(self, frame: FrameObservations, *, defer: bool = False) -> list[Track]:
+        """One frame (the template above). ``defer``: the frame's deferrable work waits for
+        :meth:`finish_deferred` (or the next update); this frame's tracks are reported before it."""
+        self.finish_deferred()
         dt = self._dt(frame)
         pose = pose_or_identity(frame.odom)
         obs = self.observe(frame)
@@ -241,6 +311,9 @@ class TrackerBase:
         # cues: at that range the view is cut (head, torso out of view) and the cut view's joints and width
         # misplace people by tens of cm, consistently, while depth measures the range itself.
         self.correct([(self.tracks[ti], obs[det_ids[dj]]) for ti, dj in pairs if ti not in legs], pose)
+        for ti, dj in pairs:
+            if ti in legs and ti in self.legs_fixes:
+                self.on_legs_view(self.tracks[ti], obs[det_ids[dj]], self.legs_fixes[ti], pose)
         for ti, dj in pairs:
             self._mark_matched(self.tracks[ti], det_ids[dj], frame.detections[det_ids[dj]])
         matched_t = {ti for ti, _ in pairs}
@@ -261,6 +334,10 @@ class TrackerBase:
         self._merge_duplicates()
         for di, gated in unmatched:
             self._birth(obs[di], di, frame, pose, gated)
+        if defer:
+            self._deferred_pose = pose
+        else:
+            self.deferrable_work(pose)
         self.end_frame(pose)
         for tr in self.tracks:
             tr.sigmas = None
@@ -273,8 +350,19 @@ class TrackerBase:
     def joint_observations(self, frame: FrameObservations) -> list[JointObservation | None]:
         """Joint observations of the frame's detections, None where the detection score is too low."""
         size = tuple(frame.image_size) if frame.image_size is not None else (self.camera.width, self.camera.height)
-        amin = self.cfg.association.min_score
-        keep = [i for i, d in enumerate(frame.detections) if float(d.score) >= amin]
+        ac = self.cfg.association
+        keep = [i for i, d in enumerate(frame.detections) if float(d.score) >= ac.min_score]
+        low = [i for i, d in enumerate(frame.detections) if ac.depth_min_score <= float(d.score) < ac.min_score]
+        if low and frame.scan is not None:
+            # A person close in front, seen from behind or cut by the border, scores low; depth showing their
+            # legs under the box confirms them (a second stage for low scores, as ByteTrack's, with evidence).
+            # Only an isolated box: overlapping another person's, its cut view would be the identifier's
+            # (poor) appearance evidence exactly where two people must be told apart.
+            low = [i for i in low if not any(j != i and _overlap_of_smaller(frame.detections[i].box,
+                                                                            frame.detections[j].box) > 0.3
+                                             for j in range(len(frame.detections)))]
+            ok = self.legs_under_boxes(frame, [frame.detections[i].box for i in low])
+            keep = sorted(keep + [i for i, k in zip(low, ok) if k])
         obs: list[JointObservation | None] = [None] * len(frame.detections)
         for i, o in zip(keep, extract_all([frame.detections[i] for i in keep], size, self.cfg.joints)):
             obs[i] = o
