@@ -206,6 +206,50 @@ def test_region_masks_partial_views():
     assert HsvHistogram().features(img, [off]) == [None]
 
 
+def _hsv_by_definition(h: HsvHistogram, img: np.ndarray, det: Detection):
+    """The H-S / grey-V histograms as the module docstring defines them, on the whole box (no shortcut)."""
+    H, W = img.shape[:2]
+    x0, y0 = max(0, int(det.box[0])), max(0, int(det.box[1]))
+    x1, y1 = min(W, int(np.ceil(det.box[2]))), min(H, int(np.ceil(det.box[3])))
+    hsv = cv2.cvtColor(img[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
+    blocks = []
+    for mask in region_masks(det, x0, y0, x1 - x0, y1 - y0):
+        n = int(mask.sum())
+        if n < h.min_px:
+            blocks.append(np.zeros(h.per_region, np.float32))
+            continue
+        colour = (mask > 0) & (hsv[..., 1] >= h.min_sat)
+        grey = (mask > 0) & ~colour
+        hs = cv2.calcHist([hsv], [0, 1], colour.astype(np.uint8), [h.hb, h.sb], [0, 180, h.min_sat, 256]).ravel()
+        v = cv2.calcHist([hsv], [2], grey.astype(np.uint8), [h.gb], [0, 256]).ravel()
+        blocks.append(np.sqrt(np.concatenate([hs, v]) / n).astype(np.float32))
+    f = np.concatenate(blocks)
+    return f / np.linalg.norm(f) if np.linalg.norm(f) > 0 else None
+
+
+def test_hsv_histograms_on_the_regions_rectangle_are_the_whole_boxs():
+    """describe() converts and histograms only the regions' bounding rectangle: bit for bit the
+    vectors of the whole box (random images, full / legs-only / torso-only / jointless views, boxes
+    cut by the border)."""
+    rng = np.random.default_rng(3)
+    h = HsvHistogram()
+    for k in range(20):
+        img = rng.integers(0, 256, (300, 400, 3), dtype=np.uint8)
+        d = _person(img, int(rng.integers(0, 300)), tuple(int(c) for c in rng.integers(0, 256, 3)),
+                    tuple(int(c) for c in rng.integers(0, 256, 3)), top=int(rng.integers(-60, 100)))
+        views = [d]
+        for drop in ([KP["left_shoulder"], KP["right_shoulder"], KP["left_hip"], KP["right_hip"]],
+                     [KP[n] for n in ("left_knee", "right_knee", "left_ankle", "right_ankle")], list(range(17))):
+            v = Detection(d.box.copy(), 0.5, d.keypoints.copy())
+            v.keypoints[drop] = 0
+            views.append(v)
+        for v, got in zip(views, h.features(img, views)):
+            want = _hsv_by_definition(h, img, v)
+            assert (got is None) == (want is None)
+            if want is not None:
+                assert np.array_equal(got, want)
+
+
 def test_hsv_parts_name_the_regions_seen():
     """Each detection's feature says which regions were seen (their blocks); an unseen one is zeros."""
     img = np.full((300, 400, 3), 128, np.uint8)

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from rpfd.blas import restore_blas_threads, set_blas_threads
 from rpfd.daemon.health import Health
 from rpfd.daemon.lock import RobotLock
 from rpfd.daemon.recorder import Recorder
@@ -59,6 +60,8 @@ STOP_SIGNALS = tuple(getattr(signal, n) for n in (
     "SIGPROF", "SIGXCPU", "SIGXFSZ", "SIGPWR") if hasattr(signal, n))
 REQUESTED_STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
 SWITCH_INTERVAL_S = 0.001  # GIL hand-over bound while the daemon runs (Python's default: 5 ms)
+# numpy's / scipy's OpenBLAS threads while the daemon runs (rpfd.blas): the cores are the detector's
+BLAS_THREADS = 1
 
 
 def _freeze_startup_objects() -> None:
@@ -581,12 +584,16 @@ class Daemon:
         for sig in signals:
             loop.add_signal_handler(sig, self._on_signal, sig)
         tasks: list[asyncio.Task] = []
+        blas0: dict[str, int] = {}
         try:
             try:
                 await self._setup(loop)
             except BaseException:
                 self._wheels_stop()
                 raise
+            # After set-up (numpy, scipy and their OpenBLAS loaded); on both clocks, so that the simulated
+            # runs compute as the daemon on the robot does.
+            blas0 = set_blas_threads(BLAS_THREADS)
             if not self.virtual:
                 _freeze_startup_objects()
                 self.gc_pauses.install()
@@ -620,6 +627,7 @@ class Daemon:
             for sig in signals:
                 loop.remove_signal_handler(sig)
             sys.setswitchinterval(switch0)
+            restore_blas_threads(blas0)
             if self.gc_pauses is not None:
                 self.gc_pauses.remove()
             self.locks.release()

@@ -136,16 +136,16 @@ class HsvHistogram(AppearanceExtractor):
         self.layout = (("torso", self.per_region), ("legs", self.per_region))
         self._blocks = blocks(self.layout)
 
-    def _region(self, hsv: np.ndarray, mask: np.ndarray) -> np.ndarray | None:
-        """The region's histogram block, None when it is not seen (fewer than ``min_region_px`` pixels)."""
-        n = int(mask.sum())
+    def _region(self, hsv: np.ndarray, mask: np.ndarray, colour_px: np.ndarray, grey_px: np.ndarray
+                ) -> np.ndarray | None:
+        """The region's histogram block, None when it is not seen (fewer than ``min_region_px`` pixels).
+        ``mask`` (0/1), ``colour_px`` / ``grey_px`` (0/1: saturation >= / < ``min_saturation``) cover ``hsv``."""
+        n = cv2.countNonZero(mask)
         if n < self.min_px:
             return None
-        colour = (mask > 0) & (hsv[..., 1] >= self.min_sat)
-        grey = (mask > 0) & ~colour
-        hs = cv2.calcHist([hsv], [0, 1], colour.astype(np.uint8), [self.hb, self.sb],
+        hs = cv2.calcHist([hsv], [0, 1], cv2.bitwise_and(mask, colour_px), [self.hb, self.sb],
                           [0, 180, self.min_sat, 256]).ravel()
-        v = cv2.calcHist([hsv], [2], grey.astype(np.uint8), [self.gb], [0, 256]).ravel()
+        v = cv2.calcHist([hsv], [2], cv2.bitwise_and(mask, grey_px), [self.gb], [0, 256]).ravel()
         return np.sqrt(np.concatenate([hs, v]) / n).astype(np.float32)
 
     def describe(self, image_bgr: np.ndarray, detections: list[Detection]) -> list[Described]:
@@ -158,9 +158,18 @@ class HsvHistogram(AppearanceExtractor):
             if x1 - x0 < 2 or y1 - y0 < 2:
                 out.append(None)
                 continue
-            hsv = cv2.cvtColor(image_bgr[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
-            regions = dict(zip(("torso", "legs"), (self._region(hsv, m)
-                                                   for m in region_masks(det, x0, y0, x1 - x0, y1 - y0))))
+            masks = region_masks(det, x0, y0, x1 - x0, y1 - y0)
+            # Only the pixels of the regions count: the colour conversion and the histograms are made on
+            # their bounding rectangle (per-pixel operations: the same values as on the whole box).
+            rx, ry, rw, rh = cv2.boundingRect(cv2.bitwise_or(*masks))
+            if rw == 0 or rh == 0:
+                rx, ry, rw, rh = 0, 0, 1, 1  # no region pixel: both regions unseen below
+            masks = [np.ascontiguousarray(m[ry:ry + rh, rx:rx + rw]) for m in masks]
+            hsv = cv2.cvtColor(image_bgr[y0 + ry:y0 + ry + rh, x0 + rx:x0 + rx + rw], cv2.COLOR_BGR2HSV)
+            colour = (hsv[..., 1] >= self.min_sat).view(np.uint8)
+            grey = np.ascontiguousarray(1 - colour)
+            colour = np.ascontiguousarray(colour)
+            regions = dict(zip(("torso", "legs"), (self._region(hsv, m, colour, grey) for m in masks)))
             f = np.concatenate([zeros if r is None else r for r in regions.values()])
             norm = float(np.linalg.norm(f))
             seen = {k: self._blocks[k] for k, r in regions.items() if r is not None and float(r.max()) > 0}
