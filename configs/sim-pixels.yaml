@@ -134,6 +134,7 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #     own_max_m: 1.0  # cap of the ownership radius, m (a long-unseen track must not hide a passer-by)
 #     match_m: 0.3  # a legs obstacle is the same as the previous scan's whose centroid lies within this (odom), m: its velocity is the centroid's motion (a walker at 2 m/s moves 0.13 m a frame at 15 frames/s)
 #     max_speed_mps: 2.5  # obstacle speeds are capped at this, m/s
+#     hold_s: 0.5  # a frame that should have had a scan but came without its depth image keeps the last scan's obstacles this long (the controller moves them on at their velocity), s; 0 = a missing depth frame clears them, as if the path were free
 
 perception:  # Perception: detector backend, model cache and appearance features.
   # detector: movenet  # detector backend by name: built-in movenet | onnx-topdown, or a plug-in registered under the entry point group rpfd.detectors

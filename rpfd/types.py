@@ -100,6 +100,10 @@ class FrameObservations:
     target: int | None = None  # index into detections naming the person to follow
     image_size: tuple[int, int] | None = None  # (width, height)
     scan: DepthScan | None = None  # leg-height depth scan (close-range path), when made
+    # The close-range path wanted this frame's scan but the frame came without a depth image (colour and
+    # depth reach the host separately): the depth stop then holds the last scan's obstacles, see
+    # tracker.obstacles.hold_s.
+    depth_missing: bool = False
 
 
 BODY_KEYS = ("stature", "neck", "hip", "knee", "ankle", "width", "toe", "heel")

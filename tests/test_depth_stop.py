@@ -311,6 +311,87 @@ def test_frame_step_tells_the_gate_what_the_scan_showed(monkeypatch):
     assert seen == [False, False, True, True, True, True, False]
 
 
+def _frame_step_on_a_post(post, hold_s):
+    """A FrameStep whose scanner sees the standing ``post`` (world x, y) from the robot's pose, with the
+    controller coupled as the daemon couples them (tick per frame); returns a function running frames."""
+    from rpfd.daemon.stages import FrameStep, Stages
+    from rpfd.types import FrameObservations
+
+    from test_legs import DINGO
+
+    state = {"pose": Pose2D()}
+
+    class Perception:
+        def process(self, image, t):
+            return FrameObservations(t=t, detections=[], image_size=(640, 480))
+
+    class Tracker:
+        def update(self, fo):
+            return []
+
+    class Identifier:
+        def update(self, fo, tracks):
+            return TargetEstimate(t=fo.t, track_id=1, x=4.0 - state["pose"].x, y=0.0, state="tracking")
+
+    class Scanner:
+        cfg = LegsConfig(enabled=True, scan_while_moving=True)
+
+        def scan(self, depth, scale):
+            p = state["pose"].to_base(*post)
+            return DepthScan(points=legs_points(*p, spacing=0.0, n=4), max_range=2.5)
+
+    st = Stages(camera=DINGO, tracker=Tracker(), identifier=Identifier(), controller=None, safety=None, driver=None,
+                perception=Perception(), legs=Scanner(), obstacles=ObstaclesConfig(hold_s=hold_s))
+    step = FrameStep(st, recorder=None)
+    ctl = FollowController(ControllerConfig(), "diff")
+    depth = np.zeros((480, 640), np.uint16)
+    clock = {"k": 0}
+
+    def frames(n, with_depth=True):
+        xs, held = [], []
+        for _ in range(n):
+            t = clock["k"] * DT
+            clock["k"] += 1
+            pose = state["pose"]
+            fo = step.perceive(None, t, depth if with_depth else None, 0.001)
+            fo.odom = Pose2D(pose.x, pose.y, pose.yaw)
+            target, tracks = step.track_only(fo)
+            obs = step.obstacles(fo, target, tracks)
+            held.append((fo.depth_missing, len(obs)))
+            cmd = ctl.update(target, t, Odometry(t, fo.odom, Twist()), (), obs)
+            state["pose"] = Pose2D(pose.x + cmd.vx * DT, 0.0, 0.0)
+            xs.append(state["pose"].x)
+        return xs, held
+
+    return frames, step
+
+
+@pytest.mark.parametrize("hold_s", [0.5, 0.0])
+def test_a_frame_without_its_depth_image_keeps_the_last_scans_obstacles(hold_s):
+    """Colour and depth reach the host separately: a colour frame can come while its depth has not. Such a
+    frame, while the scan is wanted, must not tell the controller the path is clear. With hold_s the last
+    scan's obstacles stay for that long; with 0 (the behaviour before) the robot drives on toward the post."""
+    post = (1.6, 0.0)
+    frames, step = _frame_step_on_a_post(post, hold_s)
+    xs, _ = frames(30)  # 1 s of frames: moves off toward the target, sees the post, stops before it
+    xs, _ = frames(150)
+    stop_x = xs[-1]
+    d_s = ControllerConfig().depth_stop_distance_m
+    assert post[0] - d_s - 0.2 <= stop_x <= post[0] - d_s + 0.05
+    xs, held = frames(9, with_depth=False)  # 0.3 s of colour frames without depth
+    assert all(m for m, _ in held) and step.depth_missing == 9
+    if hold_s > 0:
+        assert all(n == 1 for _, n in held)  # the post is still there for the controller
+        assert max(xs) - stop_x < 0.01, (stop_x, max(xs))
+    else:
+        assert all(n == 0 for _, n in held)
+        assert max(xs) - stop_x > 0.02, (stop_x, max(xs))  # it drove toward the post it no longer saw
+    if hold_s > 0:
+        _, held = frames(12, with_depth=False)  # beyond hold_s (0.7 s in all) the held obstacles go
+        assert held[-1] == (True, 0)
+        assert [n for _, n in held].index(0) == 15 - 9  # held 15 frames (0.5 s at 30 fps), gone on the 16th
+
+
 # ---- obstacle motion -------------------------------------------------------------------------------------
 
 def test_legs_obstacles_get_their_velocity_in_odom_surfaces_none():

@@ -96,6 +96,9 @@ def format_summary(s: dict) -> str:
     lines = [f"rpfd run: {s['reason']} after {s['clock_s']:.1f} s ({s['wall_s']:.1f} s wall), exit {s['exit_code']}",
              f"  frames {s['frames']} (dropped {s['frames_dropped']}), control ticks {s['control_ticks']} "
              f"(stopped {s['stop_ticks']})"]
+    if s.get("depth_missing"):
+        lines.append(f"  frames without their depth image while the scan was wanted: {s['depth_missing']} "
+                     "(the depth stop held the last scan's obstacles up to tracker.obstacles.hold_s)")
     if "latency_p50_ms" in s and s.get("clock") == "wall":  # on the simulated clock processing takes no time
         lines.append(f"  frame-to-command latency p50 {s['latency_p50_ms']:.1f} ms, p99 {s['latency_p99_ms']:.1f} ms")
     sim = s.get("sim")

@@ -551,6 +551,9 @@ class Daemon:
             "control_ticks": getattr(getattr(self, "control", None), "ticks", 0),
             "stop_ticks": getattr(getattr(self, "control", None), "stops", 0),
         }
+        missing = getattr(getattr(self, "frame_step", None), "depth_missing", 0)
+        if missing:  # frames the close path / depth stop wanted a scan of and got no depth image
+            s["depth_missing"] = int(missing)
         if lat.size:
             s["latency_p50_ms"] = float(np.percentile(lat, 50) * 1e3)
             s["latency_p99_ms"] = float(np.percentile(lat, 99) * 1e3)

@@ -144,6 +144,8 @@ class FrameStep:
         self.frames = 0
         self.last_tracks: list = []
         self.last_obstacles: list[Obstacle] = []  # of the last frame :meth:`track` handled
+        self._scanned: tuple[float, list[Obstacle]] | None = None  # the last scan's time and obstacles
+        self.depth_missing = 0  # frames that wanted a scan and had no depth image
         self.obstacle_motion = ObstacleMotion(stages.obstacles or ObstaclesConfig())
         self.scans = 0  # frames that got a leg-height depth scan (the close-range path active)
         # The tracker's deferrable work (model refits) after the estimate is out, not before (``record``
@@ -165,12 +167,16 @@ class FrameStep:
             timing.mark("perceive_start")
             cpu0 = time.thread_time()
         fo = self.s.perception.process(image, t)
-        if depth is not None and self.close_gate is not None and self.close_gate.active(t):
-            t0 = time.monotonic()
-            fo.scan = self.s.legs.scan(depth, depth_scale or 0.001)
-            self.scans += 1
-            if timing is not None:
-                timing.parts["scan"] = time.monotonic() - t0
+        if self.close_gate is not None and self.close_gate.active(t):
+            if depth is None:
+                fo.depth_missing = True
+                self.depth_missing += 1
+            else:
+                t0 = time.monotonic()
+                fo.scan = self.s.legs.scan(depth, depth_scale or 0.001)
+                self.scans += 1
+                if timing is not None:
+                    timing.parts["scan"] = time.monotonic() - t0
         if timing is not None:
             timing.parts.update(getattr(self.s.perception, "last_parts", {}))
             timing.perceive_cpu_s = time.thread_time() - cpu0
@@ -211,15 +217,27 @@ class FrameStep:
 
     def obstacles(self, fo: FrameObservations, target: TargetEstimate, tracks: list) -> list[Obstacle]:
         """What the frame's depth scan shows that no track owns (the controller's depth stop), in base_link;
-        [] without a scan (``rpfd.tracking.obstacles``)."""
-        if self.s.obstacles is None or fo.scan is None:
+        [] without a scan (``rpfd.tracking.obstacles``).
+
+        A frame that wanted a scan but came without its depth image (``fo.depth_missing``) returns the last
+        scan's list itself for up to ``tracker.obstacles.hold_s``: the controller, which takes a list it
+        already has as no news, keeps those obstacles (moved on at their velocity) instead of driving on
+        as if the path had cleared."""
+        cfg = self.s.obstacles
+        if cfg is None or fo.scan is None:
+            held = self._scanned
+            if cfg is not None and fo.depth_missing and held is not None and fo.t - held[0] <= cfg.hold_s:
+                return held[1]
             self.obstacle_motion.reset()
+            self._scanned = None
             return []
         obs = depth_obstacles(fo.scan, tracks, fo.odom, fo.t, target.track_id if target.found else None,
-                              self.s.obstacles, self.s.camera.t_base[:2])
+                              cfg, self.s.camera.t_base[:2])
         if self.close_gate is not None:  # a robot stopped for an obstacle keeps scanning (CloseGate)
             self.close_gate.obstacles_seen(bool(obs))
-        return self.obstacle_motion.update(obs, fo.odom, fo.t)
+        obs = self.obstacle_motion.update(obs, fo.odom, fo.t)
+        self._scanned = (float(fo.t), obs)
+        return obs
 
     def record(self, fo: FrameObservations, target: TargetEstimate, tracks: list,
                obstacles: list[Obstacle] | None = None) -> None:

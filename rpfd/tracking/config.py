@@ -262,6 +262,9 @@ class ObstaclesConfig(Section):
                            "whose centroid lies within this (odom), m: its velocity is the centroid's motion "
                            "(a walker at 2 m/s moves 0.13 m a frame at 15 frames/s)")
     max_speed_mps: float = Field(2.5, gt=0, le=10.0, description="obstacle speeds are capped at this, m/s")
+    hold_s: float = Field(0.5, ge=0, le=5.0, description="a frame that should have had a scan but came without "
+                          "its depth image keeps the last scan's obstacles this long (the controller moves them "
+                          "on at their velocity), s; 0 = a missing depth frame clears them, as if the path were free")
 
     @field_validator("own_max_m")
     @classmethod
