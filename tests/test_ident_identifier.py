@@ -312,3 +312,40 @@ def test_target_located_by_its_legs_alone_is_tracking_not_occluded():
     tr.misses = 1  # the next frame nothing locates it: coasting
     est = ident.update(frame_for(t + 0.1, [], odom=Pose2D()), [tr])
     assert est.occluded
+
+
+def test_a_lookalike_beside_the_re_emerging_target_is_not_taken_first():
+    """The target re-emerges beside its look-alike (the real-pixel lookalike scene with a tracker that places
+    the cut view next to the other person): on the first frame only the look-alike passes (the target's cut
+    view scores low), from the next both pass, the target better. The gated fast path took the look-alike on
+    its 2nd look and kept it. Appearance does not single it out (within switch_margin of the target), so it
+    waits for accept_frames, and the better-scoring target is taken when its own streak is complete."""
+    looks = Looks()
+    ident = make_identifier(None, CAM)
+    est, t = start(ident, looks)
+    run(ident, t, [])  # the target's track ends: lost
+    t += 0.1
+    _scripted(ident, looks, [0.81, 0.72, 0.75, 0.74, 0.76, 0.75, 0.74, 0.75, 0.75, 0.75, 0.75, 0.75])
+    ids = []
+    for k in range(8):
+        la = person(7, 3.0, 0.3, looks("lookalike"), index=0)
+        tg = person(5, 3.0, 0.05, looks("b" if k == 0 else "target"), index=1)  # first: a cut view, low
+        est = run(ident, t, [la, tg])
+        t += 0.1
+        ids.append(est.track_id)
+    assert ids == [None] * 5 + [5] * 3, (ids, ident.events)
+
+
+def test_a_distinct_candidate_in_the_gate_still_takes_the_fast_path():
+    """With a stranger beside it, the target re-appearing in the gate is taken on accept_frames_gated looks."""
+    looks = Looks()
+    ident = make_identifier(None, CAM)
+    est, t = start(ident, looks)
+    run(ident, t, [])
+    t += 0.1
+    ids = []
+    for k in range(3):
+        tracks = [person(2, 3.0, 2.0, looks("b"), index=0), person(5, 3.0, 0.05, looks("target"), index=1)]
+        ids.append(run(ident, t, tracks).track_id)
+        t += 0.1
+    assert ids == [None, 5, 5]

@@ -45,7 +45,10 @@ appearance confidence then drops and, below ``lost_below``, the target is
 dropped. A re-identification candidate must score a(x) >= ``accept_above`` on
 ``accept_frames`` consecutive frames, or ``accept_frames_gated`` frames when it
 is also inside the motion gate of the lost target's predicted position, or
-``accept_frames_strong`` frames when it scores above ``strong_above``. While
+``accept_frames_strong`` frames when it scores above ``strong_above``; these two
+fast paths only while no other candidate passing that frame comes within
+``switch_margin`` of its appearance, and a candidate is taken only if none
+passing scores higher (a look-alike beside the target). While
 tracking, another person whose appearance beats the followed track's by
 ``switch_margin`` on as many consecutive frames takes the target: this undoes
 a wrong re-identification once the right person is seen again. When, on one
@@ -632,6 +635,10 @@ class Identifier:
                     self._cands[tr.track_id] = self._ended.pop(j).evidence
         apps = [self.scores.get(tr.track_id) for tr in cands]
         n_in_gate = sum(self._motion(t, tr)[1] for tr in cands)
+        # Appearance singles a candidate out only if it beats every other passing candidate of the frame by
+        # switch_margin; otherwise (a look-alike beside the target) the fast paths would accept whichever
+        # passed first, and the full accept_frames with the motion term must decide.
+        passing = [(tr.track_id, float(a)) for tr, a in zip(cands, apps) if a is not None and a >= rc.accept_above]
         best, best_score, best_app = None, -1.0, 0.0
         top = 0.0
         for tr, a in zip(cands, apps):
@@ -642,10 +649,12 @@ class Identifier:
                 passes = in_gate
                 need = rc.accept_frames_gated if n_in_gate == 1 else rc.accept_frames
                 a_val = motion
+                distinct = True
             else:
                 a_val = float(a)
-                gated = in_gate and tr.track_id != self._suspect
                 passes = a_val >= rc.accept_above
+                distinct = all(o <= a_val - rc.switch_margin for tid, o in passing if tid != tr.track_id)
+                gated = in_gate and tr.track_id != self._suspect and distinct
                 need = rc.accept_frames_gated if gated else rc.accept_frames
             c = self._cands.setdefault(tr.track_id, _Candidate())
             c.pos = (tr.x, tr.y)
@@ -656,14 +665,16 @@ class Identifier:
                 c.looks = []
             if a is not None:
                 c.strong = c.strong + 1 if a_val >= rc.strong_above else 0
-                if c.strong >= rc.accept_frames_strong:
+                if c.strong >= rc.accept_frames_strong and distinct:
                     need = min(need, c.strong)
             score = self._fuse(a_val, motion)
             if passes:
                 top = max(top, score)
             if passes and c.streak >= need and score > best_score:
                 best, best_score, best_app = tr, score, a_val
-        if best is not None:
+        # Only the best-scoring passing candidate is taken: one whose streak is complete waits while another,
+        # still short of its streak, scores higher (the target re-emerging beside its look-alike).
+        if best is not None and best_score >= top:
             self._adopt(t, best, best_score, "reid", f"appearance {best_app:.2f}",
                         self._cands[best.track_id].looks if have_model else None)
             return self._estimate(t, best, pose)
