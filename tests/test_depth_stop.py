@@ -498,3 +498,13 @@ def test_closed_loop_stops_for_a_passer_by_the_camera_sees_only_as_legs(tmp_path
     assert not [t for t in stops if t < 20.5]  # nothing else (the target's legs, the room) stopped it
     obs = [json.loads(m.data) for m in reader.messages({"/tracking/obstacles"})]
     assert obs and any(o["obstacles"] and o["obstacles"][0]["kind"] == "legs" for o in obs)
+
+
+def test_rpfd_run_summary_counts_the_frames_without_depth():
+    from rpfd.daemon.cli import format_summary
+
+    base = {"reason": "source ended", "clock_s": 1.0, "wall_s": 1.0, "exit_code": 0, "frames": 30,
+            "frames_dropped": 0, "control_ticks": 50, "stop_ticks": 0}
+    assert "depth image" not in format_summary(base)
+    line = "frames without their depth image while the scan was wanted: 9"
+    assert line in format_summary({**base, "depth_missing": 9})
