@@ -508,3 +508,38 @@ def test_rpfd_run_summary_counts_the_frames_without_depth():
     assert "depth image" not in format_summary(base)
     line = "frames without their depth image while the scan was wanted: 9"
     assert line in format_summary({**base, "depth_missing": 9})
+
+
+def test_the_control_tick_stops_the_wheels_when_the_depth_images_stop():
+    """ControlStep as the daemon runs it: estimates of frames that brought depth (Estimate.depth, set while
+    the close-range path is on) arm the stale-depth stop; colour-only frames after them stop the wheels once
+    safety.depth_timeout_s has passed, though perception stays fresh."""
+    from drivers.config import DriverConfig
+    from drivers.mock import MockDriver
+    from rpfd.control.config import SafetyConfig
+    from rpfd.control.safety import SafetyMonitor, StopKind
+    from rpfd.daemon.stages import ControlStep, Estimate, Stages
+
+    from test_legs import DINGO
+
+    class Rec:
+        def command(self, *a, **k):
+            pass
+
+    drv = MockDriver(DriverConfig(name="mock", model="dingo-d", mock={"realtime": False, "wheel_tau_s": 0.0}))
+    drv.connect()
+    st = Stages(camera=DINGO, tracker=None, identifier=None, controller=FollowController(ControllerConfig(), "diff"),
+                safety=SafetyMonitor(SafetyConfig(depth_timeout_s=1.0)), driver=drv)
+    step = ControlStep(st, Rec())
+    out = []
+    for k in range(150):  # 3 s at 50 Hz; a frame every 2nd tick (25 fps), with depth for the first 1 s
+        t = k * 0.02
+        est = Estimate(TargetEstimate(t=t, track_id=1, x=3.0, y=0.0, state="tracking"), t, t, depth=t < 1.0) \
+            if k % 2 == 0 else step_est
+        step_est = est
+        r = step.tick(t, est, Odometry(t, Pose2D(), Twist()))
+        out.append((t, r.stop, r.reason))
+        drv.advance(0.02)
+    moving_until = max(t for t, stop, _ in out if not stop)
+    assert 1.5 < moving_until < 2.05, moving_until  # drives while depth comes, stops 1 s after the last
+    assert all(stop and StopKind.STALE_DEPTH.value in reason for t, stop, reason in out if t > 2.05)

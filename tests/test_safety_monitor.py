@@ -82,6 +82,35 @@ def test_stale_perception_stops():
     assert not moving(drv)
 
 
+@pytest.mark.parametrize("timeout", [1.0, None])
+def test_stale_depth_stops_once_depth_had_arrived(timeout):
+    """The close-range path's depth stream stops (a loose cable, a USB reset of the depth sensor alone) while
+    colour frames go on: after depth_timeout_s the wheels stop (the depth stop cannot see what the detector
+    misses); resumed when depth comes back. Never armed before the first depth image; null turns it off."""
+    mon, drv = SafetyMonitor(SafetyConfig(depth_timeout_s=timeout)), mock()
+    d = drive(mon, drv, 0.0, 2.0)  # no depth ever: not armed
+    assert not d.stop and moving(drv)
+    t = 2.0
+    for k in range(80):  # 0.5 s with depth on every frame, then 1.1 s without
+        mon.perception_update(t)
+        if k < 25:
+            mon.depth_update(t)
+        d = mon.tick(drv, t, Twist(0.5, 0, 0), t)
+        drv.advance(DT)
+        if t - (2.0 + 24 * DT) <= 1.0 - 1e-9:
+            assert not d.stop, (t, d.reasons)
+        t += DT
+    if timeout is None:
+        assert not d.stop and moving(drv)
+        return
+    assert d.stop and d.reasons[0].kind is StopKind.STALE_DEPTH and "last depth image" in d.reasons[0]
+    drv.advance(0.01)
+    assert not moving(drv)
+    mon.perception_update(t)
+    mon.depth_update(t)
+    assert not mon.tick(drv, t, Twist(0.5, 0, 0), t).stop  # depth back: resumes
+
+
 def test_nothing_moves_without_perception_ever():
     mon, drv = SafetyMonitor(SafetyConfig()), mock()
     d = drive(mon, drv, 0.0, 0.5, fresh_perception=False)

@@ -9,6 +9,8 @@ sent. It sends **zero** (and calls ``driver.stop()``) when any stop condition ho
 - motors not all configured (nothing moves before);
 - command timeout: no fresh controller command within ``command_timeout_s``;
 - stale perception: no fresh estimate (found or not) within ``perception_timeout_s``;
+- stale depth: depth images had arrived (the close-range path on) and none within ``depth_timeout_s``:
+  the depth stop cannot see what the camera's detector misses;
 - a non-finite command.
 
 Otherwise the command is clamped (a command above the limits is never sent)::
@@ -56,6 +58,7 @@ class StopKind(str, Enum):
     MOTORS_NOT_CONFIGURED = "motors not configured"
     COMMAND_TIMEOUT = "command timeout"
     STALE_PERCEPTION = "stale perception"
+    STALE_DEPTH = "stale depth"
     NON_FINITE_COMMAND = "non-finite command"
 
 
@@ -109,6 +112,7 @@ class SafetyMonitor:
             raise ValueError(f"base must be 'diff' or 'holonomic', got {base!r}")
         self.cfg, self.base = cfg, base
         self._perception_t: float | None = None
+        self._depth_t: float | None = None  # the last frame that brought a depth image (None: no depth yet)
         self._soft_estop: StopReason | None = None
         self._shutdown = False
         self._last = Twist()
@@ -125,6 +129,10 @@ class SafetyMonitor:
     def perception_update(self, t: float) -> None:
         """A fresh target estimate arrived (found or not), at clock time t."""
         self._perception_t = t
+
+    def depth_update(self, t: float) -> None:
+        """A frame with its depth image was handled, at clock time t (arms the stale-depth stop)."""
+        self._depth_t = t
 
     def set_estop(self, engaged: bool, detail: str = "") -> None:
         """Engage (``detail``: who, e.g. "operator command") or release the software e-stop."""
@@ -164,6 +172,8 @@ class SafetyMonitor:
             r.append(NO_ESTIMATE_YET)
         elif now - self._perception_t > c.perception_timeout_s:
             r.append(StopReason(StopKind.STALE_PERCEPTION, f"last estimate {now - self._perception_t:.3f} s old"))
+        if c.depth_timeout_s is not None and self._depth_t is not None and now - self._depth_t > c.depth_timeout_s:
+            r.append(StopReason(StopKind.STALE_DEPTH, f"last depth image {now - self._depth_t:.3f} s old"))
         if command is not None and not all(math.isfinite(v) for v in (command.vx, command.vy, command.wz)):
             r.append(StopReason(StopKind.NON_FINITE_COMMAND, str(command)))
         return r

@@ -394,7 +394,7 @@ class Daemon:
             if timing is not None:
                 timing.mark("estimated", now)
             self.latest = Estimate(target, frame.t, now, others=step.others(fo, target, tracks), obstacles=obstacles,
-                                   timing=timing)
+                                   timing=timing, depth=frame.depth is not None and step.close_gate is not None)
             self.estimate_latencies.append(now - frame.t)
             self._new_estimate.set()  # the control tick on it runs while the frame is logged below
             self.health.beat("frames", now, now - t_start)

@@ -133,6 +133,7 @@ class Estimate:
     others: list[Bystander] = field(default_factory=list)  # the other tracked people, kept clear of
     obstacles: list[Obstacle] = field(default_factory=list)  # the scan's unowned clusters (depth stop)
     timing: FrameTiming | None = None  # the frame's way through the daemon (real clock only)
+    depth: bool = False  # the frame brought a depth image the close-range path uses (arms the stale-depth stop)
 
 
 class FrameStep:
@@ -281,6 +282,8 @@ class ControlStep:
             target, others, obstacles = est.target, est.others, est.obstacles
             if est.done_t != self._last_estimate_t:
                 s.safety.perception_update(est.done_t)
+                if est.depth:
+                    s.safety.depth_update(est.done_t)
                 self._last_estimate_t = est.done_t
             if not est.used:
                 est.used = True
