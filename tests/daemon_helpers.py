@@ -113,3 +113,26 @@ class StallingSource(FrameSource):
 
     def close(self):
         self.closed.set()
+
+
+def scan_frame_step(camera, target, legs, obstacles=None):
+    """A FrameStep for the close-range path alone: stub perception (no detections), tracker (no tracks) and
+    identifier (``target(t)`` is the frame's TargetEstimate), the given depth scanner and obstacle config."""
+    from rpfd.daemon.stages import FrameStep, Stages
+    from rpfd.types import FrameObservations
+
+    class Perception:
+        def process(self, image, t):
+            return FrameObservations(t=t, detections=[], image_size=(camera.width, camera.height))
+
+    class Tracker:
+        def update(self, fo):
+            return []
+
+    class Identifier:
+        def update(self, fo, tracks):
+            return target(fo.t)
+
+    st = Stages(camera=camera, tracker=Tracker(), identifier=Identifier(), controller=None, safety=None, driver=None,
+                perception=Perception(), legs=legs, obstacles=obstacles)
+    return FrameStep(st, recorder=None)

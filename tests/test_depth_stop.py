@@ -268,22 +268,8 @@ def test_a_robot_stopped_for_an_obstacle_does_not_creep_into_it():
     assert max(xs) - xs[stop] < 0.02, (xs[stop], max(xs))
 
 
-def test_frame_step_tells_the_gate_what_the_scan_showed(monkeypatch):
-    from rpfd.daemon import stages as stages_mod
-    from rpfd.daemon.stages import FrameStep, Stages
-
-    class Perception:
-        def process(self, image, t):
-            from rpfd.types import FrameObservations
-            return FrameObservations(t=t, detections=[], image_size=(640, 480))
-
-    class Tracker:
-        def update(self, fo):
-            return []
-
-    class Identifier:
-        def update(self, fo, tracks):
-            return TargetEstimate(t=fo.t, track_id=1, x=3.5, y=0.0)
+def test_frame_step_tells_the_gate_what_the_scan_showed():
+    from daemon_helpers import scan_frame_step
 
     class Scanner:
         cfg = LegsConfig(enabled=True, scan_while_moving=True)
@@ -294,9 +280,8 @@ def test_frame_step_tells_the_gate_what_the_scan_showed(monkeypatch):
 
     from test_legs import DINGO
 
-    st = Stages(camera=DINGO, tracker=Tracker(), identifier=Identifier(), controller=None, safety=None, driver=None,
-                perception=Perception(), legs=Scanner(), obstacles=ObstaclesConfig())
-    step = FrameStep(st, recorder=None)
+    step = scan_frame_step(DINGO, lambda t: TargetEstimate(t=t, track_id=1, x=3.5, y=0.0), Scanner(),
+                           ObstaclesConfig())
     depth = np.zeros((480, 640), np.uint16)
     seen = []
     for k, x in enumerate([0.0, 0.05, 0.1, 0.1, 0.1, 0.1, 0.1]):  # moves, stands from the 4th frame (k = 3)
@@ -314,24 +299,11 @@ def test_frame_step_tells_the_gate_what_the_scan_showed(monkeypatch):
 def _frame_step_on_a_post(post, hold_s):
     """A FrameStep whose scanner sees the standing ``post`` (world x, y) from the robot's pose, with the
     controller coupled as the daemon couples them (tick per frame); returns a function running frames."""
-    from rpfd.daemon.stages import FrameStep, Stages
-    from rpfd.types import FrameObservations
+    from daemon_helpers import scan_frame_step
 
     from test_legs import DINGO
 
     state = {"pose": Pose2D()}
-
-    class Perception:
-        def process(self, image, t):
-            return FrameObservations(t=t, detections=[], image_size=(640, 480))
-
-    class Tracker:
-        def update(self, fo):
-            return []
-
-    class Identifier:
-        def update(self, fo, tracks):
-            return TargetEstimate(t=fo.t, track_id=1, x=4.0 - state["pose"].x, y=0.0, state="tracking")
 
     class Scanner:
         cfg = LegsConfig(enabled=True, scan_while_moving=True)
@@ -340,9 +312,9 @@ def _frame_step_on_a_post(post, hold_s):
             p = state["pose"].to_base(*post)
             return DepthScan(points=legs_points(*p, spacing=0.0, n=4), max_range=2.5)
 
-    st = Stages(camera=DINGO, tracker=Tracker(), identifier=Identifier(), controller=None, safety=None, driver=None,
-                perception=Perception(), legs=Scanner(), obstacles=ObstaclesConfig(hold_s=hold_s))
-    step = FrameStep(st, recorder=None)
+    step = scan_frame_step(DINGO, lambda t: TargetEstimate(t=t, track_id=1, x=4.0 - state["pose"].x, y=0.0,
+                                                            state="tracking"),
+                           Scanner(), ObstaclesConfig(hold_s=hold_s))
     ctl = FollowController(ControllerConfig(), "diff")
     depth = np.zeros((480, 640), np.uint16)
     clock = {"k": 0}
@@ -534,9 +506,8 @@ def test_the_control_tick_stops_the_wheels_when_the_depth_images_stop():
     out = []
     for k in range(150):  # 3 s at 50 Hz; a frame every 2nd tick (25 fps), with depth for the first 1 s
         t = k * 0.02
-        est = Estimate(TargetEstimate(t=t, track_id=1, x=3.0, y=0.0, state="tracking"), t, t, depth=t < 1.0) \
-            if k % 2 == 0 else step_est
-        step_est = est
+        if k % 2 == 0:
+            est = Estimate(TargetEstimate(t=t, track_id=1, x=3.0, y=0.0, state="tracking"), t, t, depth=t < 1.0)
         r = step.tick(t, est, Odometry(t, Pose2D(), Twist()))
         out.append((t, r.stop, r.reason))
         drv.advance(0.02)

@@ -283,33 +283,18 @@ def test_movenet_fitted_input_sees_the_same_person():
 
 
 def test_frame_step_scans_only_while_the_target_is_close():
-    from rpfd.daemon.stages import FrameStep, Stages
+    from daemon_helpers import scan_frame_step
 
-    class Perception:
-        def process(self, image, t):
-            return FrameObservations(t=t, detections=[], image_size=(640, 480))
-
-    class Tracker:
-        def update(self, fo):
-            return []
-
-    class Identifier:
-        x = 4.0
-
-        def update(self, fo, tracks):
-            return TargetEstimate(t=fo.t, track_id=1, x=self.x, y=0.0)
-
-    ident = Identifier()
-    st = Stages(camera=DINGO, tracker=Tracker(), identifier=ident, controller=None, safety=None, driver=None,
-                perception=Perception(), legs=DepthScanner(LegsConfig(enabled=True), DINGO))
-    step = FrameStep(st, recorder=None)
+    at = {"x": 4.0}
+    step = scan_frame_step(DINGO, lambda t: TargetEstimate(t=t, track_id=1, x=at["x"], y=0.0),
+                           DepthScanner(LegsConfig(enabled=True), DINGO))
     depth = depth_image(DINGO, legs=[(0.7, 0.1), (0.7, -0.1)])
     fo = step.perceive(None, 0.0, depth, 0.001)
     assert fo.scan is None  # no estimate yet
     step.track_only(fo)  # the target at 4 m
     fo = step.perceive(None, 0.1, depth, 0.001)
     assert fo.scan is None
-    ident.x = 1.0
+    at["x"] = 1.0
     step.track_only(fo)  # now at 1 m: the next frame gets its scan
     fo = step.perceive(None, 0.2, depth, 0.001)
     assert fo.scan is not None and len(fo.scan.points) > 10 and step.scans == 1
