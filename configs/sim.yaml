@@ -272,7 +272,7 @@ name: sim  # profile name, logged with every run
 # safety:  # Safety: timeouts and stop conditions, hard limits on every command sent to the wheels.
 #   perception_timeout_s: 0.25  # no fresh target estimate (found or not) for this long = stale perception: stop
 #   command_timeout_s: 0.5  # no fresh controller command for this long: stop
-#   depth_timeout_s: 1.0  # with the close-range path on (perception.legs), once depth images have arrived: none for this long = stale depth: stop (the depth stop and the legs are blind); null = off
+#   depth_timeout_s: 1.0  # with the close-range path on (perception.legs), once depth images have arrived, or from the first frame when the source promises depth (source.realsense.depth, depth_path, the pixel world): none for this long = stale depth: stop (the depth stop and the legs are blind); null = off
 #   max_linear_mps: 1.3  # hard limit on |(vx, vy)|, m/s; never exceeded
 #   max_angular_rads: 4.0  # hard limit on |wz|, rad/s
 #   max_linear_accel_mps2: 1.0  # hard limit on the change of linear velocity between ticks, m/s^2 (stops are exempt: zero is sent at once)

@@ -6,6 +6,7 @@ import os
 import signal
 import time
 
+import pytest
 from fake_disk import FullDisk
 from daemon_helpers import RecordingMock, StallingSource, run_sim, sim_driver, sim_profile
 
@@ -35,7 +36,46 @@ def test_camera_stall_stops_the_wheels(tmp_path):
     assert d.stages.safety.counters.get("stale perception", 0) > 0
 
 
-def test_driver_exception_exits_nonzero_with_wheels_stopped(tmp_path):
+@pytest.mark.parametrize("promised", [True, False])
+def test_a_depth_stream_that_never_starts_stops_the_wheels(tmp_path, promised):
+    """The close-range path on (perception.legs) and a source that promises depth (FrameSource.provides_depth,
+    a RealSense with source.realsense.depth) whose depth never comes: colour frames keep perception fresh, but
+    safety.depth_timeout_s after the first frame the daemon stops the wheels (stale depth) and keeps them
+    stopped. The same frames from a source without depth drive on: the stop is not armed."""
+
+    class ColourOnly(StallingSource):
+        provides_depth = promised  # as configured; never a depth image in its frames
+
+        def read(self):
+            if self.k == 0:
+                self.first_read = time.monotonic()
+            return super().read()
+
+    prof = sim_profile(tmp_path)
+    prof.source.kind = "webcam"  # a real-time camera source; the frames come from ColourOnly
+    prof.perception.legs.enabled = True
+    prof.daemon.duration_s = 3.0
+    prof.logging.enabled = False
+    cfg = prof.driver.model_copy(deep=True)
+    cfg.mock.realtime = True
+    drv = RecordingMock(cfg)
+    src = ColourOnly(stall_after=60.0)
+    d = Daemon(prof, driver=drv, source=src, install_signals=False)
+    res = clock.run(d.run())
+    assert res.exit_code == 0 and res.reason == "duration reached"
+    assert d.control.depth_expected is promised
+    moving = [c for c in drv.calls if c[1] == "command" and (abs(c[2][0]) > 1e-3 or abs(c[2][2]) > 1e-3)]
+    assert moving, "the robot should have driven while it saw the person"
+    counted = d.stages.safety.counters.get("stale depth", 0)
+    if not promised:
+        assert counted == 0 and moving[-1][0] > src.first_read + 2.0  # drove on to the end
+        return
+    timeout = prof.safety.depth_timeout_s
+    # margin: the first frames may be dropped or tracked late on a loaded CPU, and arm the stop a little later
+    late = [c for c in drv.calls if c[0] > src.first_read + timeout + 0.5]
+    assert late and all(c[1] == "stop" for c in late)  # only stops once the timeout has passed
+    assert counted > 0 and any("no depth image since start" in r for r in d.stages.safety.last_decision.reasons)
+
     prof = sim_profile(tmp_path, duration=10.0)
     drv = sim_driver(prof)
     fault = {}

@@ -514,3 +514,67 @@ def test_the_control_tick_stops_the_wheels_when_the_depth_images_stop():
     moving_until = max(t for t, stop, _ in out if not stop)
     assert 1.5 < moving_until < 2.05, moving_until  # drives while depth comes, stops 1 s after the last
     assert all(stop and StopKind.STALE_DEPTH.value in reason for t, stop, reason in out if t > 2.05)
+
+
+@pytest.mark.parametrize("promised", [True, False])
+def test_the_control_tick_stops_the_wheels_when_a_promised_depth_stream_never_starts(promised):
+    """The frame step (close-range path on) and the control tick coupled as the daemon couples them, on colour
+    frames whose depth image does not come. A source that promises depth (ControlStep.depth_expected: the
+    daemon's FrameSource.provides_depth with perception.legs on) stops the wheels safety.depth_timeout_s after
+    the first colour frame, saying no depth image came, and drives again with the first depth image; a source
+    without depth (the simulator, a replay) drives on."""
+    from daemon_helpers import scan_frame_step
+    from drivers.config import DriverConfig
+    from drivers.mock import MockDriver
+    from rpfd.control.config import SafetyConfig
+    from rpfd.control.safety import SafetyMonitor, StopKind
+    from rpfd.daemon.stages import ControlStep, Estimate
+
+    from test_legs import DINGO
+
+    class Scanner:
+        cfg = LegsConfig(enabled=True, scan_while_moving=True)
+
+        def scan(self, depth, scale):
+            return DepthScan(points=np.zeros((0, 2)), max_range=2.5)  # the way is clear
+
+    class Rec:
+        def command(self, *a, **k):
+            pass
+
+    step = scan_frame_step(DINGO, lambda t: TargetEstimate(t=t, track_id=1, x=3.0, y=0.0, state="tracking"),
+                           Scanner(), ObstaclesConfig())
+    drv = MockDriver(DriverConfig(name="mock", model="dingo-d", mock={"realtime": False, "wheel_tau_s": 0.0}))
+    drv.connect()
+    st = step.s  # one Stages for the frame step and the control tick, as in the daemon
+    st.controller, st.safety, st.driver = FollowController(ControllerConfig(), "diff"), \
+        SafetyMonitor(SafetyConfig(depth_timeout_s=1.0)), drv
+    ctl = ControlStep(st, Rec(), depth_expected=promised)
+    depth_from = 2.0 if promised else math.inf  # a depth stream that starts late, or a source without one
+    image, depth = np.zeros((480, 640, 3), np.uint8), np.zeros((480, 640), np.uint16)
+    est, out = None, []
+    for k in range(150):  # 3 s at 50 Hz; a colour frame every 2nd tick (25 fps) from t = 0.2 s
+        t = k * 0.02
+        if k >= 10 and k % 2 == 0:
+            d = depth if t >= depth_from - 1e-9 else None
+            fo = step.perceive(image, t, d, 0.001)
+            fo.odom = drv.odometry().pose
+            target, tracks = step.track_only(fo)
+            est = Estimate(target, t, t, obstacles=step.obstacles(fo, target, tracks),
+                           depth=d is not None and step.close_gate is not None)
+        r = ctl.tick(t, est, drv.odometry())
+        drv.advance(0.02)
+        out.append((t, r.stop, r.reason, bool(np.any(np.abs(drv.wheel_speeds()) > 1e-9))))
+    started = [o for o in out if o[0] >= 0.25]
+    if not promised:
+        assert all(not stop for _, stop, _, _ in started) and started[-1][3]
+        assert StopKind.STALE_DEPTH.value not in st.safety.counters
+        return
+    moving_until = max(t for t, stop, _, _ in out if not stop and t < depth_from)
+    assert 1.15 < moving_until <= 1.2 + 1e-9, moving_until  # 1 s after the first colour frame (0.2 s)
+    assert any(wheels for t, _, _, wheels in out if t <= moving_until)  # it drove until then
+    blind = [o for o in out if moving_until < o[0] < depth_from - 1e-9]
+    assert blind and all(stop and "stale depth: no depth image since start" in reason and not wheels
+                         for _, stop, reason, wheels in blind)  # the wheels stopped, the reason says why
+    after = [o for o in out if o[0] >= depth_from - 1e-9]
+    assert all(not stop for _, stop, _, _ in after) and after[-1][3]  # depth came: it drives again

@@ -188,6 +188,8 @@ def test_recorded_depth_is_attached_to_video_and_image_frames(tmp_path):
         got = [src.read() for _ in range(3)]
         src.close()
         assert [int(f.depth[0, 0]) for f in got] == [1000, 1001, 1002] and got[0].depth_scale == 0.001
+        assert src.provides_depth  # the daemon expects depth from the first frame (the stale-depth stop)
+        assert not make_source(SourceConfig(kind=kind, path=str(path))).provides_depth
     (tmp_path / "depth" / "000001.png").unlink()
     src = make_source(SourceConfig(kind="images", path=str(tmp_path / "frames"), depth_path=str(tmp_path / "depth")))
     src.open()

@@ -414,6 +414,7 @@ def test_closed_loop_on_real_pixels(tmp_path):
 
     res, d = clock.run(main(), virtual=True)
     assert res.exit_code == 0, res.reason
+    assert d.world.provides_depth and d.control.depth_expected  # depth rendered, the close-range path on
     s = res.summary["sim"]
     assert res.summary["frames"] >= 65
     assert s["frames"] >= 65 and s["target_lost_s"] < 7.0  # the real detector saw and the tracker reported the target

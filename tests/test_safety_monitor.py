@@ -111,6 +111,54 @@ def test_stale_depth_stops_once_depth_had_arrived(timeout):
     assert not mon.tick(drv, t, Twist(0.5, 0, 0), t).stop  # depth back: resumes
 
 
+@pytest.mark.parametrize("timeout", [1.0, None])
+def test_stale_depth_stops_a_depth_stream_that_never_starts(timeout, caplog):
+    """A source that promises depth (expect_depth at its first frame, as the daemon arms it) but whose depth
+    stream never starts: colour keeps perception fresh, yet after depth_timeout_s the wheels stop with the
+    reason saying no depth image ever came; the first depth image resumes, and a later lapse is the usual
+    "last depth image" stop. null turns it off."""
+    import logging
+
+    mon, drv = SafetyMonitor(SafetyConfig(depth_timeout_s=timeout)), mock()
+    mon.expect_depth(0.5)  # the first colour frame
+    mon.expect_depth(1.2)  # later frames do not move the start
+    d, first_stop = None, None
+    with caplog.at_level(logging.INFO, logger="rpfd.control.safety"):
+        for k in range(100):  # 2 s of colour frames, never a depth image
+            t = 0.5 + k * DT
+            mon.perception_update(t)
+            d = mon.tick(drv, t, Twist(0.5, 0, 0), t)
+            drv.advance(DT)
+            if d.stop and first_stop is None:
+                first_stop = t
+    if timeout is None:
+        assert first_stop is None and moving(drv)
+        return
+    assert 1.5 - 1e-6 <= first_stop <= 1.5 + DT + 1e-6, first_stop  # 1 s after the first colour frame
+    assert d.stop and [r.kind for r in d.reasons] == [StopKind.STALE_DEPTH]
+    assert d.reasons[0].startswith("stale depth: no depth image since start, 1.9")
+    warned = [r for r in caplog.records if "no depth image since start" in r.getMessage()]
+    assert len(warned) == 1 and warned[0].levelno == logging.WARNING  # a fault, once, not a start-up condition
+    drv.advance(0.01)
+    assert not moving(drv)
+    mon.perception_update(t)
+    mon.depth_update(t)  # depth starts
+    assert not mon.tick(drv, t, Twist(0.5, 0, 0), t).stop
+    t += 1.0 + 2 * DT
+    mon.perception_update(t)
+    d = mon.tick(drv, t, Twist(0.5, 0, 0), t)
+    assert d.stop and "last depth image" in d.reasons[0]
+
+
+def test_stale_depth_never_stops_a_source_without_depth():
+    """No expect_depth (the simulator, a replay, a camera without depth) and no depth image: driving for a
+    minute is never a stale-depth stop, whatever the timeout."""
+    mon, drv = SafetyMonitor(SafetyConfig(depth_timeout_s=0.1)), mock()
+    d = drive(mon, drv, 0.0, 60.0)
+    assert not d.stop and moving(drv)
+    assert StopKind.STALE_DEPTH.value not in mon.counters
+
+
 def test_nothing_moves_without_perception_ever():
     mon, drv = SafetyMonitor(SafetyConfig()), mock()
     d = drive(mon, drv, 0.0, 0.5, fresh_perception=False)

@@ -25,6 +25,7 @@ def test_world_renders_target_named_on_first_frame(tmp_path):
     fo, res = w.render(0.01)
     assert fo.target is not None and res.person_ids[fo.target] == 0
     assert fo.odom is not None and fo.image_size == (640, 480)
+    assert not w.provides_depth  # detections only: the stale-depth stop is not armed from the start
     fo2, _ = w.render(0.02)
     assert fo2.target is None  # named once, as in the observation format
 

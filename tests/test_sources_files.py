@@ -92,5 +92,6 @@ def test_mcap_source_both_modes(tmp_path):
         n += 1
     assert n >= 55
     assert src.intrinsics["fx"] == pytest.approx(380.0)
+    assert not src.provides_depth and not McapSource(log, mode="frames").provides_depth  # the log's depth is not played
     with pytest.raises(SourceError, match="mode"):
         McapSource(log, mode="pixels")

@@ -91,6 +91,22 @@ def test_depth_is_attached_when_enabled():
         src.close()
 
 
+def test_depth_is_promised_as_configured_even_by_a_camera_without_it():
+    """provides_depth follows source.realsense.depth, not the device: a depth stream that never starts (here a
+    camera with none) must leave the daemon expecting depth, so that its stale-depth stop fires."""
+    cam = SoftwareCamera(depth=False)
+    src = RealSenseSource(_cfg(depth=True), find_device=lambda: cam.dev)
+    src.open()
+    try:
+        assert src.provides_depth
+        for k in range(3):
+            cam.feed(k)
+            assert src.read().depth is None
+    finally:
+        src.close()
+    assert not RealSenseSource(_cfg(depth=False), find_device=lambda: cam.dev).provides_depth
+
+
 def test_stall_reconnects_with_backoff_and_resumes():
     cam = SoftwareCamera(depth=False)
     finds = []

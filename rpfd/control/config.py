@@ -144,8 +144,10 @@ class SafetyConfig(Section):
     command_timeout_s: float = Field(0.5, gt=0, le=5.0, description="no fresh controller command for this "
                                      "long: stop")
     depth_timeout_s: float | None = Field(1.0, gt=0, le=10.0, description="with the close-range path on "
-                                          "(perception.legs), once depth images have arrived: none for this long "
-                                          "= stale depth: stop (the depth stop and the legs are blind); null = off")
+                                          "(perception.legs), once depth images have arrived, or from the first "
+                                          "frame when the source promises depth (source.realsense.depth, depth_path, "
+                                          "the pixel world): none for this long = stale depth: stop (the depth stop "
+                                          "and the legs are blind); null = off")
     max_linear_mps: float = Field(1.3, gt=0, description="hard limit on |(vx, vy)|, m/s; never exceeded")
     max_angular_rads: float = Field(4.0, gt=0, description="hard limit on |wz|, rad/s")
     max_linear_accel_mps2: float = Field(1.0, gt=0, description="hard limit on the change of linear velocity "

@@ -9,8 +9,9 @@ sent. It sends **zero** (and calls ``driver.stop()``) when any stop condition ho
 - motors not all configured (nothing moves before);
 - command timeout: no fresh controller command within ``command_timeout_s``;
 - stale perception: no fresh estimate (found or not) within ``perception_timeout_s``;
-- stale depth: depth images had arrived (the close-range path on) and none within ``depth_timeout_s``:
-  the depth stop cannot see what the camera's detector misses;
+- stale depth: depth images had arrived (the close-range path on) and none within ``depth_timeout_s``,
+  or the source promises depth (:meth:`SafetyMonitor.expect_depth`) and none came within it of the first
+  frame: the depth stop cannot see what the camera's detector misses;
 - a non-finite command.
 
 Otherwise the command is clamped (a command above the limits is never sent)::
@@ -25,8 +26,8 @@ Logging: a stop reason that appears is logged once (reasons are compared with th
 masked, so a growing age is not a new reason). The expected start-up conditions go at INFO:
 no estimate yet, no command yet, motors not (yet) configured or driver not (yet) connected
 before the driver was ever ready, and a requested shutdown. Real faults go at WARNING: driver
-errors, e-stops, stale perception after estimates had arrived, a command timeout, a driver
-that stopped being ready, a non-finite command; each reason at most once per
+errors, e-stops, stale perception after estimates had arrived, stale depth, a command timeout, a
+driver that stopped being ready, a non-finite command; each reason at most once per
 ``WARN_INTERVAL_S`` (repeats within it at DEBUG, counted in the next warning). Resuming is INFO.
 """
 
@@ -113,6 +114,7 @@ class SafetyMonitor:
         self.cfg, self.base = cfg, base
         self._perception_t: float | None = None
         self._depth_t: float | None = None  # the last frame that brought a depth image (None: no depth yet)
+        self._depth_expected_t: float | None = None  # depth promised from then on (expect_depth), None: not
         self._soft_estop: StopReason | None = None
         self._shutdown = False
         self._last = Twist()
@@ -133,6 +135,13 @@ class SafetyMonitor:
     def depth_update(self, t: float) -> None:
         """A frame with its depth image was handled, at clock time t (arms the stale-depth stop)."""
         self._depth_t = t
+
+    def expect_depth(self, t: float) -> None:
+        """The source promises depth images and the close-range path uses them: arm the stale-depth stop at
+        clock time t (the first frame) before any depth image came, so that a depth stream that never starts
+        stops the wheels too. Later calls keep the first t."""
+        if self._depth_expected_t is None:
+            self._depth_expected_t = t
 
     def set_estop(self, engaged: bool, detail: str = "") -> None:
         """Engage (``detail``: who, e.g. "operator command") or release the software e-stop."""
@@ -172,8 +181,13 @@ class SafetyMonitor:
             r.append(NO_ESTIMATE_YET)
         elif now - self._perception_t > c.perception_timeout_s:
             r.append(StopReason(StopKind.STALE_PERCEPTION, f"last estimate {now - self._perception_t:.3f} s old"))
-        if c.depth_timeout_s is not None and self._depth_t is not None and now - self._depth_t > c.depth_timeout_s:
-            r.append(StopReason(StopKind.STALE_DEPTH, f"last depth image {now - self._depth_t:.3f} s old"))
+        if c.depth_timeout_s is not None:
+            if self._depth_t is not None:
+                if now - self._depth_t > c.depth_timeout_s:
+                    r.append(StopReason(StopKind.STALE_DEPTH, f"last depth image {now - self._depth_t:.3f} s old"))
+            elif self._depth_expected_t is not None and now - self._depth_expected_t > c.depth_timeout_s:
+                r.append(StopReason(StopKind.STALE_DEPTH,
+                                    f"no depth image since start, {now - self._depth_expected_t:.3f} s"))
         if command is not None and not all(math.isfinite(v) for v in (command.vx, command.vy, command.wz)):
             r.append(StopReason(StopKind.NON_FINITE_COMMAND, str(command)))
         return r

@@ -272,7 +272,6 @@ class Daemon:
         # The tracker's model refits (7-20 ms CPU, a few per person) run after the frame's estimate is out,
         # off the frame-to-command path (they were the slowest frames' largest stage).
         self.frame_step.defer = not self.virtual
-        self.control = ControlStep(self.stages, self.rec, gc_pauses=self.gc_pauses)
         if p.source.kind == "pixels":
             from rpfd.sim.pixels.world import PixelWorld
 
@@ -281,6 +280,11 @@ class Daemon:
             from rpfd.sim.world import SimWorld
 
             self.world = SimWorld(p, driver, camera)
+        # A source that promises depth, with the close-range path on: no depth image within
+        # safety.depth_timeout_s of the first frame is a stop (a depth stream that never starts).
+        src = self.world if self.sim else self.source
+        self.control = ControlStep(self.stages, self.rec, gc_pauses=self.gc_pauses,
+                                   depth_expected=src.provides_depth and self.stages.legs is not None)
 
     # -- tasks -------------------------------------------------------------------
     async def _world_task(self, loop: asyncio.AbstractEventLoop) -> None:

@@ -270,6 +270,9 @@ class ControlStep:
     latencies: deque = field(default_factory=lambda: deque(maxlen=100_000))  # recent frame->command, s
     timings: deque = field(default_factory=lambda: deque(maxlen=100_000))  # their FrameTiming (real clock)
     gc_pauses: GcPauses | None = None  # the collector's pauses, counted into each frame's timing
+    # The source promises depth and the close-range path uses it: the stale-depth stop is armed by the first
+    # frame, not only by the first depth image (a depth stream that never starts would leave it blind).
+    depth_expected: bool = False
     ticks: int = 0
     stops: int = 0
     _last_estimate_t: float | None = None
@@ -284,6 +287,8 @@ class ControlStep:
                 s.safety.perception_update(est.done_t)
                 if est.depth:
                     s.safety.depth_update(est.done_t)
+                elif self.depth_expected:
+                    s.safety.expect_depth(est.frame_t)  # the first call wins: timed from the first colour frame
                 self._last_estimate_t = est.done_t
             if not est.used:
                 est.used = True

@@ -161,6 +161,11 @@ class SimWorld:
         # frame time -> (true robot pose, people) so that estimates can be judged against that instant
         self._frame_truth: dict[float, tuple[Pose2D, list[tuple[int, float, float]]]] = {}
 
+    @property
+    def provides_depth(self) -> bool:
+        """As :attr:`rpfd.sources.base.FrameSource.provides_depth`: this world's frames are detections, no depth."""
+        return False
+
     # -- truth ---------------------------------------------------------------
     def robot_pose(self) -> Pose2D:
         p = self.driver.true_pose

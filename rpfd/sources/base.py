@@ -71,6 +71,13 @@ class FrameSource(abc.ABC):
     def close(self) -> None:  # noqa: B027 - optional
         """Release the device/file. Idempotent."""
 
+    @property
+    def provides_depth(self) -> bool:
+        """The source is set up to deliver a depth image with its frames (``Frame.depth``). The daemon then
+        expects depth from the first frame on: a depth stream that never starts is a stop, not a blind
+        depth stop (``safety.depth_timeout_s``). False unless a source says so."""
+        return False
+
     def __enter__(self) -> "FrameSource":
         self.open()
         return self

@@ -85,6 +85,10 @@ class VideoSource(_Capture):
         self.realtime = realtime
         self.depth = depth
 
+    @property
+    def provides_depth(self) -> bool:
+        return self.depth is not None  # every frame gets its depth image (or read() fails naming it)
+
     def open(self) -> None:
         if not self.path.is_file():
             raise SourceError(f"{self.path}: video file not found")
@@ -164,6 +168,10 @@ class ImageFolderSource(FrameSource):
         self.depth = depth
         self._files: list[Path] = []
         self._index = 0
+
+    @property
+    def provides_depth(self) -> bool:
+        return self.depth is not None  # every frame gets its depth image (or read() fails naming it)
 
     def open(self) -> None:
         if self.path.is_file() and self.path.suffix.lower() in IMAGE_SUFFIXES:

@@ -50,6 +50,11 @@ class McapSource(FrameSource):
         self._odom_t: list[int] = []
         self._odom: list[Pose2D] = []
 
+    @property
+    def provides_depth(self) -> bool:
+        # Only the logged images are played back, never the log's /camera/depth: its frames carry no depth.
+        return False
+
     def open(self) -> None:
         try:
             self.info = self.reader.check()

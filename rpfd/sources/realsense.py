@@ -75,6 +75,11 @@ class RealSenseSource(FrameSource):
         self._last_frame = time.monotonic()
         self.status = {"state": "closed", "reconnects": 0, "timeouts": 0, "serial": cfg.serial}
 
+    @property
+    def provides_depth(self) -> bool:
+        # From the configuration, not the device: a depth stream the camera never starts must count as missing.
+        return self.cfg.depth
+
     # -- device discovery --------------------------------------------------
     def _find_device(self) -> Any:
         rs = _rs()

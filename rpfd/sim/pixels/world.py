@@ -49,6 +49,10 @@ class PixelWorld(SimWorld):
                                   match_radius=cfg.match_radius_m, frame_dt=1.0 / cfg.camera_fps)
         self._frame_truth = {}
 
+    @property
+    def provides_depth(self) -> bool:
+        return self.cfg.pixels.depth  # rendered with every frame when on
+
     # SimWorld's people_xy/scene read ``p.state(t)``, ``p.person_id`` and ``p.shape.stature``: the actors have
     # the walker and the stature; expose the same through small views.
     def people_xy(self, t: float | None = None) -> list[tuple[int, float, float]]:
