@@ -342,7 +342,9 @@ source:  # Frame source: RealSense, video, webcam, image folder, MCAP log or the
   #   width: 1280  # colour stream width, px
   #   height: 720  # colour stream height, px
   #   fps: 30  # colour stream rate, frames/s
-  #   depth: false  # also stream depth (aligned timestamps, logged, not used by the method)
+  #   depth: false  # also stream depth (each colour frame gets the depth frame of its instant, see depth_tolerance_s; logged; the close-range path perception.legs uses it)
+  #   depth_tolerance_s: null  # a colour frame gets the depth frame nearest to it in device time (same timestamp domain) if at most this far apart, else none (a frame without depth: the tracker holds the last scan's obstacles, safety.depth_timeout_s stops the wheels if it lasts); null = half a frame period, 1/(2 fps)
+  #   depth_wait_s: null  # how long a colour frame may wait for the depth frame of its instant when that has not arrived yet (depth lagging colour, a dropped depth frame): the frame is handed on, and stamped with the pipeline clock and odometry, up to that much later; 0 = never wait; null = one frame period, 1/fps
   #   imu: false  # also stream the IMU (accel + gyro; logged)
   #   use_device_intrinsics: true  # replace camera.fx/fy/cx/cy/width/height by the intrinsics read from the device
   #   frame_timeout_s: 1.0  # no frame for this long = camera stalled; reconnect

@@ -1,5 +1,6 @@
 """RealSense source through pyrealsense2's software_device: the real SDK path, no camera."""
 
+import logging
 import threading
 import time
 
@@ -38,6 +39,23 @@ class SoftwareCamera:
             self.depth_profile = self.depth.add_video_stream(ds)
             self.depth.add_read_only_option(rs.option.depth_units, 0.001)
         self.n = 0
+
+    def push_color(self, ts_ms: float, value: int, domain=rs.timestamp_domain.hardware_clock):
+        """One colour frame stamped ts_ms (device time) in ``domain``, all pixels ``value``."""
+        f = rs.software_video_frame()
+        f.pixels, f.stride, f.bpp = np.full((H, W, 3), value, np.uint8), W * 3, 3
+        f.timestamp, f.domain, f.frame_number = ts_ms, domain, self.n
+        f.profile = self.color_profile.as_video_stream_profile()
+        self.color.on_video_frame(f)
+        self.n += 1
+
+    def push_depth(self, ts_ms: float, value: int, domain=rs.timestamp_domain.hardware_clock):
+        """One depth frame stamped ts_ms, all pixels ``value`` (which depth a colour frame got is read back)."""
+        d = rs.software_video_frame()
+        d.pixels, d.stride, d.bpp = np.full((H, W), value, np.uint16), W * 2, 2
+        d.timestamp, d.domain, d.frame_number = ts_ms, domain, self.n
+        d.profile = self.depth_profile.as_video_stream_profile()
+        self.depth.on_video_frame(d)
 
     def feed(self, value: int):
         img = np.full((H, W, 3), value, np.uint8)
@@ -157,3 +175,148 @@ def test_close_unblocks_a_waiting_read():
     src.close()
     th.join(3.0)
     assert not th.is_alive() and out["f"] is None
+
+
+# -- colour/depth pairing by device timestamp ---------------------------------------------------------
+P = 1000.0 / 30  # frame period at 30 fps, ms; the default tolerance is half of it
+
+
+def _depth_value(f):
+    return None if f.depth is None else int(f.depth[0, 0])
+
+
+def _run(cam, src, events):
+    """Push ("d", ts, value) / ("c", ts) events in order; read a frame after each colour one. The depth
+    value each colour frame got (None: no depth)."""
+    got = []
+    for ev in events:
+        if ev[0] == "d":
+            cam.push_depth(ev[1], ev[2])
+        else:
+            cam.push_color(ev[1], 0)
+            f = src.read()
+            assert f.media_t == pytest.approx(ev[1] / 1e3)
+            got.append(_depth_value(f))
+    return got
+
+
+def test_depth_is_paired_by_timestamp_not_by_queue_order():
+    """Out of step (colour 12 ms after depth), a dropped depth frame, depth running ahead: each colour frame
+    gets the depth frame nearest to it in device time if within half a period, else none."""
+    cam = SoftwareCamera(depth=True)
+    src = RealSenseSource(_cfg(depth=True), find_device=lambda: cam.dev)
+    src.open()
+    try:
+        got = _run(cam, src, [
+            ("d", 0.0, 100), ("d", P, 101), ("c", 12.0),          # nearest 0 (12 ms); 33.3 is 21 ms off
+            ("d", 2 * P, 102), ("c", P + 12.0),                    # 101, not 102 (the newest queued)
+            # depth 3P is dropped: colour at 3P has 2P and 4P a whole period away -> none
+            ("d", 4 * P, 104), ("c", 3 * P),
+            ("d", 5 * P, 105), ("d", 6 * P, 106), ("c", 4 * P + 16.0),   # 104 (16 ms), not a newer one
+            ("c", 6 * P - 3.0),                                    # 106, buffered in the previous read
+        ])
+        assert got == [100, 101, None, 104, 106]
+        assert src.status["depth_unmatched"] == 1
+    finally:
+        src.close()
+
+
+def test_depth_from_long_before_or_after_is_not_attached():
+    cam = SoftwareCamera(depth=True)
+    src = RealSenseSource(_cfg(depth=True, depth_wait_s=0.05), find_device=lambda: cam.dev)
+    src.open()
+    try:
+        got = _run(cam, src, [
+            ("d", 0.0, 100), ("c", 0.0),        # paired
+            ("d", 1.0 * P, 101),                # the last depth before depth stalls
+            ("c", 30 * P),                      # a second later: that depth is stale -> none
+            ("c", 31 * P),
+            ("d", 500 * P, 150), ("c", 32 * P),  # a depth frame from far ahead (another clock) -> none
+            ("d", 33 * P + 2.0, 133), ("c", 33 * P),  # depth of the instant again -> paired
+        ])
+        assert got == [100, None, None, None, 133]
+    finally:
+        src.close()
+
+
+def test_a_tighter_tolerance_leaves_frames_out_of_step_without_depth():
+    cam = SoftwareCamera(depth=True)
+    src = RealSenseSource(_cfg(depth=True, depth_tolerance_s=0.005), find_device=lambda: cam.dev)
+    src.open()
+    try:
+        got = _run(cam, src, [("d", 0.0, 100), ("d", P, 101), ("c", 12.0),   # 12 ms > 5 ms
+                              ("d", 2 * P, 102), ("c", 2 * P + 4.0)])         # 4 ms: paired
+        assert got == [None, 102]
+    finally:
+        src.close()
+
+
+def test_colour_frame_waits_briefly_for_its_depth_frame():
+    """Depth arriving just after its colour frame is still paired; a depth stream that has stopped costs each
+    colour frame at most depth_wait_s (one frame period by default)."""
+    cam = SoftwareCamera(depth=True)
+    src = RealSenseSource(_cfg(depth=True), find_device=lambda: cam.dev)
+    src.open()
+    try:
+        cam.push_depth(0.0, 100)
+        cam.push_color(P, 0)  # depth 0 is a period away: a depth frame near P may be on its way
+        th = threading.Timer(0.01, lambda: cam.push_depth(P + 3.0, 101))
+        th.start()
+        f = src.read()
+        th.join()
+        assert _depth_value(f) == 101
+        t0 = time.monotonic()
+        cam.push_color(2 * P, 0)  # no depth comes
+        f = src.read()
+        assert f.depth is None and time.monotonic() - t0 < 0.2
+    finally:
+        src.close()
+
+
+def test_depth_stamped_in_another_time_domain_is_not_compared(caplog):
+    cam = SoftwareCamera(depth=True)
+    src = RealSenseSource(_cfg(depth=True, depth_wait_s=0.0), find_device=lambda: cam.dev)
+    src.open()
+    try:
+        with caplog.at_level(logging.WARNING, logger="rpfd.sources.realsense"):
+            cam.push_depth(0.0, 100, domain=rs.timestamp_domain.system_time)
+            time.sleep(0.02)
+            cam.push_color(0.0, 0)  # hardware_clock: the same number, not the same clock
+            assert src.read().depth is None
+        assert "hardware_clock" in caplog.text and "system_time" in caplog.text
+    finally:
+        src.close()
+
+
+def test_depth_from_before_a_reconnection_is_not_paired_after_it():
+    cam = SoftwareCamera(depth=True)
+    src = RealSenseSource(_cfg(depth=True, frame_timeout_s=0.3, reconnect_min_s=0.1, depth_wait_s=0.05),
+                          find_device=lambda: cam.dev)
+    src.open()
+    try:
+        assert _run(cam, src, [("d", 0.0, 100), ("d", P, 101), ("c", 0.0)]) == [100]
+        # Depth P stays buffered; colour stops, the source reconnects, and the camera's clock restarts.
+        th = threading.Timer(1.0, lambda: cam.push_color(P, 0))
+        th.start()
+        f = src.read()
+        th.join()
+        assert src.status["reconnects"] >= 1 and f.depth is None
+    finally:
+        src.close()
+
+
+def test_depth_configured_on_a_camera_without_it_is_a_warning(caplog):
+    cam = SoftwareCamera(depth=False)
+    src = RealSenseSource(_cfg(depth=True), find_device=lambda: cam.dev)
+    with caplog.at_level(logging.WARNING, logger="rpfd.sources.realsense"):
+        src.open()
+    src.close()
+    msgs = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(msgs) == 1 and "0042" in msgs[0] and "no depth sensor" in msgs[0]
+    assert src.status["serial"] == "0042"
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="rpfd.sources.realsense"):  # depth not asked for: silent
+        other = RealSenseSource(_cfg(depth=False), find_device=lambda: cam.dev)
+        other.open()
+        other.close()
+    assert not caplog.records

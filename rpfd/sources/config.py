@@ -19,7 +19,16 @@ class RealSenseConfig(Section):
     width: int = Field(1280, gt=0, description="colour stream width, px")
     height: int = Field(720, gt=0, description="colour stream height, px")
     fps: int = Field(30, gt=0, le=90, description="colour stream rate, frames/s")
-    depth: bool = Field(False, description="also stream depth (aligned timestamps, logged, not used by the method)")
+    depth: bool = Field(False, description="also stream depth (each colour frame gets the depth frame of its "
+                        "instant, see depth_tolerance_s; logged; the close-range path perception.legs uses it)")
+    depth_tolerance_s: float | None = Field(
+        None, gt=0, description="a colour frame gets the depth frame nearest to it in device time (same timestamp "
+        "domain) if at most this far apart, else none (a frame without depth: the tracker holds the last scan's "
+        "obstacles, safety.depth_timeout_s stops the wheels if it lasts); null = half a frame period, 1/(2 fps)")
+    depth_wait_s: float | None = Field(
+        None, ge=0, description="how long a colour frame may wait for the depth frame of its instant when that "
+        "has not arrived yet (depth lagging colour, a dropped depth frame): the frame is handed on, and stamped "
+        "with the pipeline clock and odometry, up to that much later; 0 = never wait; null = one frame period, 1/fps")
     imu: bool = Field(False, description="also stream the IMU (accel + gyro; logged)")
     use_device_intrinsics: bool = Field(
         True, description="replace camera.fx/fy/cx/cy/width/height by the intrinsics read from the device")
