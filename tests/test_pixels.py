@@ -15,8 +15,8 @@ from rpfd.evaluation import (following_scores, longest_true_run, on_wrong_person
 from rpfd.io.observations import EstimateFrame, GroundTruth, PersonTruth, TargetTruth
 from rpfd.camera import CameraConfig
 from rpfd.sim.pixels.photos import CutoutFrame
-from rpfd.sim.pixels.render import (Backdrop, Billboard, Plane, billboard_homography, mip_pyramid, pixel_rays,
-                                    render_billboards, rot_world_optical)
+from rpfd.sim.pixels.render import (Backdrop, Billboard, Plane, ankle_row, billboard_homography, foot_homography,
+                                    mip_pyramid, pixel_rays, render_billboards, rot_world_optical)
 from rpfd.sim.pixels.scenes import DINGO_615
 from rpfd.types import Pose2D, TargetEstimate
 
@@ -160,6 +160,67 @@ def test_mirror_keeps_the_ground_point():
         hm, *_, foot_x = billboard_homography(camera, Pose2D(0, 0, 0), bb, sp.rgba.shape[1])
         p = hm @ np.array([foot_x, sp.sole_row, 1.0])
         np.testing.assert_allclose(p[:2] / p[2], camera.project_base(np.array([2.0, 0.3, 0.0])), atol=1e-6)
+
+
+@pytest.mark.parametrize("pose", POSES[:2])
+def test_feet_ramp_puts_the_sole_nearer_the_camera_and_joins_the_body(pose):
+    """With a sole offset d the sprite's rows below the ankle lie on a ramp: the sole row on the ground d
+    nearer the camera than G along the line of sight, the ankle row where the body's plane has it; the
+    location (G) and everything above the ankles are unchanged, the truth box's bottom moves down."""
+    camera = CAMERAS["dingo-615"]
+    sp = _sprite()
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    g = (pose.x + 4.0 * c - 0.4 * s, pose.y + 4.0 * s + 0.4 * c)  # the sole in view
+    d = 0.2
+    bb = Billboard(0, g, sp, 1.75, sole_offset=d)
+    hm, *_, foot_x = billboard_homography(camera, pose, bb, sp.rgba.shape[1])
+    b_a = ankle_row(sp)
+    assert sp.sole_row - b_a == pytest.approx(0.045 * (sp.sole_row - sp.head_row))  # no ankle joints: 4.5 %
+    fh, fn, fd = foot_homography(camera, pose, bb, sp.rgba.shape[1], b_a)
+    g_base = np.array([4.0, 0.4, 0.0])
+    los = g_base[:2] - camera.t_base[:2]
+    los /= np.linalg.norm(los)
+    toe = fh @ np.array([foot_x, sp.sole_row, 1.0])
+    np.testing.assert_allclose(toe[:2] / toe[2], camera.project_base(g_base - d * np.array([*los, 0.0])), atol=1e-6)
+    for a in (0.0, foot_x, 150.0):  # the seam: both planes map the ankle row alike
+        hm_pt = hm @ np.array([a, b_a, 1.0])
+        ft = fh @ np.array([a, b_a, 1.0])
+        np.testing.assert_allclose(ft[:2] / ft[2], hm_pt[:2] / hm_pt[2], atol=1e-6)
+    # The ramp's depth: the sole pixel's ray meets the ramp plane at the toe's ground point.
+    uv = toe[:2] / toe[2]
+    r = camera.ray(uv)
+    p = camera.cam_to_base(r * (fd / (r @ fn)))
+    np.testing.assert_allclose(p, g_base - d * np.array([*los, 0.0]), atol=1e-6)
+    bd = _backdrop()
+    flat = render_billboards(camera, pose, bd, [Billboard(0, g, sp, 1.75)]).views[0]
+    feet = render_billboards(camera, pose, bd, [bb]).views[0]
+    assert feet.base_xy == pytest.approx(flat.base_xy)
+    assert feet.box[1] == flat.box[1]
+    assert feet.box[3] >= flat.box[3] + 1  # ~2 px lower at 4 m
+    assert feet.box[3] == pytest.approx(uv[1], abs=1.5)
+    assert feet.visible == pytest.approx(flat.visible, abs=0.03)
+
+
+def test_sole_offsets_by_facing_from_anthropometry_without_changing_the_scene():
+    from rpfd.sim.pixels.scenes import PRESETS, build_actors, sole_offset
+
+    rng = np.random.default_rng(3)
+    toe = [sole_offset("camera", 1.75, rng) for _ in range(200)]
+    heel = [sole_offset("away", 1.75, rng) for _ in range(200)]
+    side = [sole_offset("side", 1.75, rng) for _ in range(200)]
+    assert 0.175 <= min(toe) and max(toe) <= 0.24
+    assert 0.05 <= min(heel) and max(heel) <= 0.095
+    assert 0.05 <= min(side) and max(side) <= 0.11
+    # Drawn from each person's own generator: with or without feet the scene's walks and statures are the same.
+    sc = PRESETS["crossing"]
+    on = build_actors(sc, np.random.default_rng(0))
+    off = build_actors(sc.model_copy(update={"feet": False}), np.random.default_rng(0))
+    assert [a.stature for a in on] == [a.stature for a in off]
+    for a, b in zip(on, off):
+        np.testing.assert_array_equal(a.walker.waypoints, b.walker.waypoints)
+        assert b.sole_offset == 0.0
+        assert (a.sole_offset > 0.0) == (a.key >= 0)
+    assert on[0].sole_offset == build_actors(sc, np.random.default_rng(0))[0].sole_offset
 
 
 # -- scores --------------------------------------------------------------------------

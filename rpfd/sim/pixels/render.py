@@ -17,12 +17,22 @@ its pose in base_link, the robot's true pose in the world):
   INTER_AREA when it is minified, against aliasing). Depth on the plane is exact:
   z = (n . G_c) / (n . r) for the pixel ray r = K^-1 [u, v, 1] (z-component 1), n the plane
   normal in the optical frame.
+* **Feet.** A real person's nearest sole is not under their body: standing facing the camera the
+  toes reach ~0.2 m nearer than the ankles, facing away the heels ~0.07 m, side-on half the feet's
+  spacing. A billboard with ``sole_offset`` d > 0 draws the sprite's rows below its ankle row b_a on
+  a second plane, the ramp from the ankle line (in the body's plane, at the ankle's height) down to
+  the sole row on the ground d nearer the camera along the line of sight l:
+
+      P(a, b) = G + (a - a_foot) s e_right + (b_sole - b) s e_up - (b - b_a) k l,   k = d / (b_sole - b_a)
+
+  (the same map as the body's at b = b_a, so the two parts join). G stays the person's location,
+  under the body; the box bottom, the sole, is then where a camera would see it, nearer than G.
 * **Backdrop.** The floor (z = 0, a real texture tiled) and the walls of a room (vertical
   rectangles, real photos of empty scenes) are planes too, each drawn as the homography of its
   texture; above the walls is sky (depth 0 = no return, as a RealSense reports). The texture
   level (a mip pyramid) follows each pixel's footprint, so the far ground does not alias.
 * **Truth** (by construction): the person's location is G (in base_link at the frame), the
-  truth box the extent of the warped sprite's alpha >= 0.5 within the image (nearer people
+  truth box the extent of the warped sprite's alpha >= 0.5 within the image (both parts) (nearer people
   ignored), ``visible`` the share of the sprite's whole projected area (in or out of the image)
   that is in the image and not behind a nearer billboard.
 
@@ -177,6 +187,7 @@ class Billboard:
     stature: float  # m, head top = stature * height_fraction
     height_fraction: float = 1.0
     mirror: bool = False
+    sole_offset: float = 0.0  # m: the nearest sole lies this much nearer the camera than G (0: no feet ramp)
 
 
 @dataclass
@@ -211,11 +222,98 @@ def billboard_homography(camera: CameraModel, pose: Pose2D, bb: Billboard, sprit
     return hm, n_c, float(n_c @ g_c), s, foot_x
 
 
+def ankle_row(sp: CutoutFrame) -> float:
+    """The sprite's ankle row (crop px): the mean of the ankle joints the detector saw on the photo, else
+    4.5 % of the sprite's sole-to-head extent above the sole; kept 2-8 % of that extent above the sole."""
+    ext = max(sp.sole_row - sp.head_row, 1.0)
+    kp = np.asarray(sp.keypoints, float)
+    seen = [j for j in (15, 16) if kp.shape[0] > j and kp[j, 2] >= 0.3]
+    row = float(kp[seen, 1].mean()) if seen else sp.sole_row - 0.045 * ext
+    return float(np.clip(row, sp.sole_row - 0.08 * ext, sp.sole_row - 0.02 * ext))
+
+
+def foot_homography(camera: CameraModel, pose: Pose2D, bb: Billboard, sprite_w: int, b_a: float):
+    """(Hm sprite px -> image px, plane normal n in the optical frame, n . P_c) of the feet ramp (module
+    docstring): rows below ``b_a`` lie on the plane from the ankle line down to the sole ``bb.sole_offset``
+    nearer the camera."""
+    sp = bb.sprite
+    s = bb.stature * bb.height_fraction / max(sp.sole_row - sp.head_row, 1.0)
+    r_wo, c = rot_world_optical(camera, pose)
+    r_cw = r_wo.T
+    g = np.array([bb.ground[0], bb.ground[1], 0.0])
+    los2 = g[:2] - c[:2]
+    los2 /= max(float(np.linalg.norm(los2)), 1e-9)
+    los = np.array([los2[0], los2[1], 0.0])
+    e_right = np.array([los2[1], -los2[0], 0.0])
+    e_up = np.array([0.0, 0.0, 1.0])
+    k = bb.sole_offset / max(sp.sole_row - b_a, 1e-6)
+    foot_x = (sprite_w - sp.foot_x) if bb.mirror else sp.foot_x
+    col_b = -s * e_up - k * los
+    m = np.column_stack([s * e_right, col_b, g - foot_x * s * e_right + sp.sole_row * s * e_up + b_a * k * los - c])
+    hm = camera.K @ r_cw @ m
+    n_w = np.cross(e_right, col_b)
+    n_w /= float(np.linalg.norm(n_w))
+    n_c = r_cw @ n_w
+    ankle = g + (sp.sole_row - b_a) * s * e_up
+    return hm, n_c, float(n_c @ (r_cw @ (ankle - c)))
+
+
 @dataclass
 class FrameRender:
     image: np.ndarray  # BGR uint8
     depth: np.ndarray  # float32 m (z of the optical frame), 0 = no surface
     views: dict[int, BillboardView]
+
+
+def _behind(rgba: np.ndarray, hm: np.ndarray) -> bool:
+    """A corner of the sprite is beside or behind the camera (nearer than Z_NEAR to its plane)."""
+    sh, sw = rgba.shape[:2]
+    corners = np.array([[0, 0, 1], [sw, 0, 1], [sw, sh, 1], [0, sh, 1]], float) @ hm.T
+    return bool((corners[:, 2] <= Z_NEAR).any())
+
+
+def _draw_part(camera: CameraModel, rgba: np.ndarray, hm: np.ndarray, n_c: np.ndarray, nd: float,
+               rays: np.ndarray, acc: np.ndarray, depth: np.ndarray):
+    """Composite one planar sprite (homography ``hm``) into ``acc`` and its exact depth into ``depth``.
+
+    Returns (its whole projected area in image px, in the image or not; the (x0, y0) of its box in the
+    image or None; its own mask there). The caller checks :func:`_behind` first.
+    """
+    W, H = camera.width, camera.height
+    sh, sw = rgba.shape[:2]
+    corners = np.array([[0, 0, 1], [sw, 0, 1], [sw, sh, 1], [0, sh, 1]], float) @ hm.T
+    cpx = corners[:, :2] / corners[:, 2:3]
+    x0, y0 = max(0, int(math.floor(cpx[:, 0].min()))), max(0, int(math.floor(cpx[:, 1].min())))
+    x1, y1 = min(W, int(math.ceil(cpx[:, 0].max())) + 1), min(H, int(math.ceil(cpx[:, 1].max())) + 1)
+    # Whole projected area of the person (in the image or not): sum of |det J| = |det Hm| / w^3.
+    a = rgba[::2, ::2, 3] >= ALPHA_ON
+    ys, xs = np.nonzero(a)
+    wv = hm[2, 0] * (2 * xs + 0.5) + hm[2, 1] * (2 * ys + 0.5) + hm[2, 2]
+    area = float(np.sum(4.0 * abs(np.linalg.det(hm)) / np.abs(wv) ** 3))
+    if x1 <= x0 or y1 <= y0:
+        return area, None, None
+    scale = math.sqrt(abs(np.linalg.det(hm[:2, :2] / np.mean(corners[:, 2]))))  # ~ image px per sprite px
+    src, hm_src = rgba, hm
+    if scale < 0.7:  # minified: shrink with area averaging first (no aliasing), then warp
+        k = max(scale * 1.3, 1.0 / max(sw, sh))
+        src = cv2.resize(rgba, (max(1, int(round(sw * k))), max(1, int(round(sh * k)))), interpolation=cv2.INTER_AREA)
+        hm_src = hm @ np.diag([sw / src.shape[1], sh / src.shape[0], 1.0])
+    pre = src.astype(np.float32)
+    pre[:, :, :3] *= pre[:, :, 3:4] / 255.0  # premultiplied: no dark fringe from the zeroed background
+    t = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
+    warped = cv2.warpPerspective(pre, t @ hm_src, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR,
+                                 borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0, 0))
+    al = warped[:, :, 3:4] / 255.0
+    roi = acc[y0:y1, x0:x1]
+    acc[y0:y1, x0:x1] = roi * (1.0 - al) + warped[:, :, :3]
+    own = warped[:, :, 3] >= ALPHA_ON
+    if own.any():
+        r = rays[y0:y1, x0:x1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = nd / (r @ n_c)
+        dr = depth[y0:y1, x0:x1]
+        dr[own] = z[own].astype(np.float32)
+    return area, (x0, y0), own
 
 
 def render_billboards(camera: CameraModel, pose: Pose2D, backdrop: Backdrop, billboards: list[Billboard],
@@ -244,42 +342,37 @@ def render_billboards(camera: CameraModel, pose: Pose2D, backdrop: Backdrop, bil
         alpha_cols = np.flatnonzero((rgba[:, :, 3] >= ALPHA_ON).any(axis=0))
         width_m = float((alpha_cols.max() - alpha_cols.min() + 1) * s) if alpha_cols.size else 0.0
         empty = BillboardView(bb.key, base_xy, None, 0.0, 0.0, width_m, zc)
-        corners = np.array([[0, 0, 1], [sw, 0, 1], [sw, sh, 1], [0, sh, 1]], float) @ hm.T
-        if (corners[:, 2] <= Z_NEAR).any():  # beside or behind the camera: not drawn
+        parts = [(rgba, hm, n_c, nd)]
+        if bb.sole_offset > 0.0:  # the feet on their ramp (module docstring), the body above the ankle row
+            b_a = ankle_row(bb.sprite)
+            split = int(round(b_a))
+            body, feet = rgba.copy(), rgba.copy()
+            body[split + 1:, :, 3] = 0  # one row of overlap each way: the two warps agree on the seam
+            feet[:max(split - 1, 0), :, 3] = 0
+            fh, fn, fd = foot_homography(camera, pose, bb, sw, b_a)
+            parts = [(body, hm, n_c, nd), (feet, fh, fn, fd)]
+        if any(_behind(part, hp) for part, hp, _, _ in parts):  # beside or behind the camera: not drawn
             views[bb.key] = empty
             continue
-        cpx = corners[:, :2] / corners[:, 2:3]
-        x0, y0 = max(0, int(math.floor(cpx[:, 0].min()))), max(0, int(math.floor(cpx[:, 1].min())))
-        x1, y1 = min(W, int(math.ceil(cpx[:, 0].max())) + 1), min(H, int(math.ceil(cpx[:, 1].max())) + 1)
-        # Whole projected area of the person (in the image or not): sum of |det J| = |det Hm| / w^3.
-        a = rgba[::2, ::2, 3] >= ALPHA_ON
-        ys, xs = np.nonzero(a)
-        wv = hm[2, 0] * (2 * xs + 0.5) + hm[2, 1] * (2 * ys + 0.5) + hm[2, 2]
-        areas[bb.key] = float(np.sum(4.0 * abs(np.linalg.det(hm)) / np.abs(wv) ** 3))
-        if x1 <= x0 or y1 <= y0:
+        own_all = []  # (roi origin, mask) of each drawn part
+        area = 0.0
+        for part, hp, pn, pd in parts:
+            a_part, origin, m = _draw_part(camera, part, hp, pn, pd, rays, acc, depth)
+            area += a_part
+            if origin is not None:
+                own_all.append((origin, m))
+        areas[bb.key] = area
+        if not own_all:
             views[bb.key] = empty
             continue
-        scale = math.sqrt(abs(np.linalg.det(hm[:2, :2] / np.mean(corners[:, 2]))))  # ~ image px per sprite px
-        src, hm_src = rgba, hm
-        if scale < 0.7:  # minified: shrink with area averaging first (no aliasing), then warp
-            k = max(scale * 1.3, 1.0 / max(sw, sh))
-            src = cv2.resize(rgba, (max(1, int(round(sw * k))), max(1, int(round(sh * k)))), interpolation=cv2.INTER_AREA)
-            hm_src = hm @ np.diag([sw / src.shape[1], sh / src.shape[0], 1.0])
-        pre = src.astype(np.float32)
-        pre[:, :, :3] *= pre[:, :, 3:4] / 255.0  # premultiplied: no dark fringe from the zeroed background
-        t = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
-        warped = cv2.warpPerspective(pre, t @ hm_src, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR,
-                                     borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0, 0))
-        al = warped[:, :, 3:4] / 255.0
-        roi = acc[y0:y1, x0:x1]
-        acc[y0:y1, x0:x1] = roi * (1.0 - al) + warped[:, :, :3]
-        own = warped[:, :, 3] >= ALPHA_ON
+        x0 = min(o[0][0] for o in own_all)
+        y0 = min(o[0][1] for o in own_all)
+        x1 = max(o[0][0] + o[1].shape[1] for o in own_all)
+        y1 = max(o[0][1] + o[1].shape[0] for o in own_all)
+        own = np.zeros((y1 - y0, x1 - x0), bool)
+        for (ox, oy), m in own_all:
+            own[oy - y0:oy - y0 + m.shape[0], ox - x0:ox - x0 + m.shape[1]] |= m
         if own.any():
-            r = rays[y0:y1, x0:x1]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                z = nd / (r @ n_c)
-            dr = depth[y0:y1, x0:x1]
-            dr[own] = z[own].astype(np.float32)
             yy, xx = np.nonzero(own)
             box = np.array([xx.min() + x0, yy.min() + y0, xx.max() + x0, yy.max() + y0], float)
         else:
@@ -300,4 +393,4 @@ def render_billboards(camera: CameraModel, pose: Pose2D, backdrop: Backdrop, bil
 
 
 __all__ = ["Backdrop", "Plane", "Billboard", "BillboardView", "FrameRender", "render_billboards",
-           "billboard_homography", "pixel_rays", "mip_pyramid", "rot_world_optical"]
+           "billboard_homography", "foot_homography", "ankle_row", "pixel_rays", "mip_pyramid", "rot_world_optical"]

@@ -80,6 +80,10 @@ class PixelScene(Section):
     people: list[PixelPerson] = Field(..., min_length=1, description="people[0] is the target")
     room: RoomSpec = Field(default_factory=RoomSpec, description="the backdrop")
     stature_range: tuple[float, float] = Field((1.6, 1.9), description="random stature of people without one, m")
+    feet: bool = Field(True, description="draw each person's feet on a ramp to their nearest sole, nearer the camera "
+                       "than their location by a random foot of their stature and photo's facing (toes facing the "
+                       "camera, heels facing away, half the feet's spacing side-on); false: the whole photo in one "
+                       "plane, the sole under the body")
 
     @model_validator(mode="after")
     def _target_first(self) -> "PixelScene":
@@ -99,6 +103,7 @@ class Actor:
     stature: float
     cutout: Cutout | None  # None for a panel
     panel: CutoutFrame | None = None
+    sole_offset: float = 0.0  # m: the nearest sole nearer the camera than the location (render.Billboard)
 
     def billboard(self, t: float) -> Billboard | None:
         st = self.walker.state(t)
@@ -107,7 +112,20 @@ class Actor:
         if self.cutout is None:
             return Billboard(self.key, (st.x, st.y), self.panel, self.spec.panel_height, 1.0, False)
         return Billboard(self.key, (st.x, st.y), self.cutout.frame(st.phase), self.stature,
-                         self.cutout.spec.height_fraction, self.spec.mirror)
+                         self.cutout.spec.height_fraction, self.spec.mirror, self.sole_offset)
+
+
+def sole_offset(facing: str, stature: float, rng: np.random.Generator) -> float:
+    """How much nearer the camera than the body's ground point a person's nearest sole lies, m, drawn for one
+    person from anthropometry (not from the tracker's prior): the foot is ~0.15 of stature long with the
+    ankle a quarter of it from the heel, so ankle to toe 0.10-0.12 and ankle to heel 0.03-0.045 of stature,
+    shoes adding 0-3 cm; side-on, half the feet's spacing and half a foot's width, 0.03-0.06 of stature."""
+    shoe = float(rng.uniform(0.0, 0.03))
+    if facing == "camera":
+        return float(rng.uniform(0.10, 0.12)) * stature + shoe
+    if facing == "away":
+        return float(rng.uniform(0.03, 0.045)) * stature + 0.5 * shoe
+    return float(rng.uniform(0.03, 0.06)) * stature
 
 
 def panel_sprite(width: float, height: float, texture_name: str = PANEL_TEXTURE) -> CutoutFrame:
@@ -143,7 +161,11 @@ def build_actors(scene: PixelScene, rng: np.random.Generator, perception=None) -
                              panel_sprite(spec.panel_width, spec.panel_height)))
             panel_id -= 1
         else:
-            out.append(Actor(person_id, spec, walker, stature, load_cutout(spec.photo, perception)))
+            cut = load_cutout(spec.photo, perception)
+            # Its own generator (from the person and stature): the scene's stream, and so every other draw, is unchanged.
+            foot_rng = np.random.default_rng([person_id, int(round(stature * 1e6))])
+            foot = sole_offset(cut.spec.facing, stature, foot_rng) if scene.feet else 0.0
+            out.append(Actor(person_id, spec, walker, stature, cut, sole_offset=foot))
             person_id += 1
     return out
 
@@ -232,7 +254,8 @@ def write_scene(scene: PixelScene, seed: int, out: str | Path, depth: bool = Fal
     meta = {"format": "rpfd.pixels/1", "scene": scene.model_dump(mode="json"), "seed": seed,
             "camera": r.camera.to_dict(), "fps": scene.fps, "depth_scale": 0.001 if depth else None,
             "photos": {a.spec.photo: getattr(a.cutout, "_digest", None) for a in r.actors if a.cutout is not None},
-            "statures": {str(a.key): a.stature for a in r.actors if a.key >= 0}}
+            "statures": {str(a.key): a.stature for a in r.actors if a.key >= 0},
+            "sole_offsets": {str(a.key): round(a.sole_offset, 4) for a in r.actors if a.key >= 0}}
     (out / "scene.json").write_text(json.dumps(meta, indent=1))
     write_camera_profile(out / "profile.yaml", scene)
     n = 0
