@@ -109,7 +109,7 @@ camera:  # Pinhole intrinsics and the camera body's pose in base_link (REP-103).
 #     gate_px: 80.0  # association gate on the neck pixel distance, px
 #   legs:  # Close-range path: locate tracks from the leg cluster of the frame's depth scan (when it has one).
 #     enabled: true  # use the frame's leg-height depth scan when there is one (perception.legs)
-#     max_range_m: 2.5  # tracks predicted farther than this are not looked for in the scan, m
+#     max_range_m: 4.0  # tracks predicted farther than this are not looked for in the scan, m (the fix's noise grows as range^2, depth_sigma_rel)
 #     radius_m: 0.35  # cluster radius around the (moving) centre, m: half a stride plus a leg's width
 #     clear_m: 0.25  # isolation ring beyond radius_m: legs stand free, a wall or furniture does not, m
 #     max_ring_frac: 0.5  # the cluster is rejected if its isolation ring holds more than this share of its points
@@ -170,12 +170,12 @@ perception:  # Perception: detector backend, model cache and appearance features
   #   threads: 1  # torch threads of the mobilenet backend
   legs:  # Close-range path: the depth camera's view at leg height, used when the target is close or lost near the robot.
     enabled: true  # make a leg-height depth scan from the depth stream (needs depth: source.realsense.depth, or the simulated pixel world) and let the tracker locate close people from it
-    # active_range_m: 2.0  # the scan is made only while the target's estimate is nearer than this, or it was lost less than lost_hold_s ago nearer than this (the cost is spent only then)
+    # active_range_m: 4.0  # the scan is made only while the target's estimate is nearer than this, or it was lost less than lost_hold_s ago nearer than this (the cost is spent only then): up to max_range_m the measured range of the legs also fixes the person's scale (tracker.prior.depth_views)
     # lost_hold_s: 3.0  # see active_range_m, s
     scan_while_moving: true  # also make the scan on every frame while the robot moves (its odometry between the last two frames faster than 0.02 m/s), wherever the target is, and while the last scan showed an obstacle (a robot the depth stop has stopped keeps looking at what stopped it): the controller's depth stop (controller.depth_stop) needs it to see what is in the robot's path (~1.5 ms a frame)
     # min_height_m: 0.08  # lowest point of the leg band above the ground, m (below: the floor, its depth noise)
     # max_height_m: 1.0  # highest point of the leg band, m (about the hips: at 0.5-1 m the camera sees no higher)
-    # max_range_m: 2.5  # reach of the scan on the ground, m (stereo depth error grows as range squared)
+    # max_range_m: 4.0  # reach of the scan on the ground, m (stereo depth error grows as range squared: a D435's ~2 % at 4 m, 8 cm, still fixes a person's scale better than a low camera's image rows there)
     # bin_deg: 0.5  # bearing bin of the scan, deg
     # step_px: null  # use every step_px-th depth pixel in u and v (cost ~ 1/step^2); null = the pixels one bearing bin apart (fx * bin_deg in rad: 5 px at 640x480, 8 at 1280x720)
     # support: 3  # a bin's range is its support-th nearest pixel: fewer pixels nearer are taken for flying pixels at depth edges

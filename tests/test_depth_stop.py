@@ -280,7 +280,9 @@ def test_frame_step_tells_the_gate_what_the_scan_showed():
 
     from test_legs import DINGO
 
-    step = scan_frame_step(DINGO, lambda t: TargetEstimate(t=t, track_id=1, x=3.5, y=0.0), Scanner(),
+    # the target beyond perception.legs.active_range_m: only moving or an obstacle seen opens the gate
+    far = Scanner.cfg.active_range_m + 0.5
+    step = scan_frame_step(DINGO, lambda t: TargetEstimate(t=t, track_id=1, x=far, y=0.0), Scanner(),
                            ObstaclesConfig())
     depth = np.zeros((480, 640), np.uint16)
     seen = []

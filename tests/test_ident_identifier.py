@@ -349,3 +349,30 @@ def test_a_distinct_candidate_in_the_gate_still_takes_the_fast_path():
         ids.append(run(ident, t, tracks).track_id)
         t += 0.1
     assert ids == [None, 5, 5]
+
+
+@pytest.mark.parametrize("merged", [True, False])
+def test_a_detection_merging_two_people_holds_the_confidence(merged):
+    """The detector merges the target and the person right behind them into one box (real-pixel lookalike,
+    seed 1): the box is the nearer target's track's, but its crop holds the other person in every gap, so its
+    vector is a mix. Nearer or not, a box that (nearly) contains another's is no evidence: the confidence is
+    held and the target kept. A box of its own with the same mixed look does lower it (the control)."""
+    looks = Looks()
+    ident = make_identifier(None, CAM)
+    est, t = start(ident, looks)
+    c0 = est.confidence
+    u = lambda v: v / np.linalg.norm(v)  # noqa: E731
+    for k in range(8):
+        tgt = person(1, 2.6, 0.0, u(looks("target") + 1.5 * looks("b")), index=0)
+        other = person(2, 3.2, 0.15 if merged else 0.4, looks("b"), index=1)  # behind, or a third across
+        if merged:  # the target's detection spans both people
+            tgt.box = np.array([min(tgt.box[0], other.box[0]), min(tgt.box[1], other.box[1]),
+                                max(tgt.box[2], other.box[2]), max(tgt.box[3], other.box[3])])
+            assert overlap_fraction(tgt.box, other.box) > 0.9
+        else:
+            assert 0.1 < overlap_fraction(tgt.box, other.box) < 0.5  # overlapping, the target in front
+        est = run(ident, t + 0.1 * k, [tgt, other])
+    if merged:
+        assert est.track_id == 1 and est.confidence == pytest.approx(c0)
+    else:
+        assert est.track_id is None or est.confidence < c0 - 0.2

@@ -133,7 +133,7 @@ def test_legs_update_pulls_the_track_to_its_legs_through_the_robot_pose():
     truth_odom = np.array(pose.to_odom(0.7, 0.0))
     near = _filter(*pose.to_odom(0.95, 0.1))
     other = _filter(*pose.to_odom(0.9, 1.5))  # another person, far from these legs
-    far = _filter(*pose.to_odom(4.0, 0.0))  # beyond max_range_m: not looked for
+    far = _filter(*pose.to_odom(lt.max_range_m + 1.0, 0.0))  # beyond max_range_m: not looked for
     before = [f.x.copy() for f in (near, other, far)]
     seen = legs_update([near, other, far], scan, pose, DINGO.t_base[:2], lt, float(chi2.ppf(0.999, 2)))
     assert seen == [True, False, False]
@@ -141,6 +141,22 @@ def test_legs_update_pulls_the_track_to_its_legs_through_the_robot_pose():
     assert np.allclose(other.x, before[1]) and np.allclose(far.x, before[2])
     # the measurement function: odom -> base_link of the state's position
     assert np.allclose(odom_to_base_xy(truth_odom, pose), [0.7, 0.0])
+
+
+@pytest.mark.parametrize("hidden", [False, True])
+def test_legs_partly_hidden_by_a_nearer_person_give_no_fix(hidden):
+    """A person standing 3 m away, a passer-by at 1.5 m hides their left leg: the right leg alone would
+    place them 0.1 m to the right (and a coasting track would drift with it), so no fix is made."""
+    from scipy.stats import chi2
+
+    lt = LegsTrackingConfig()
+    legs = [(3.0, 0.1), (3.0, -0.1)] + ([(1.5, 0.05)] if hidden else [])
+    scan = DepthScanner(LegsConfig(enabled=True), DINGO).scan(depth_image(DINGO, legs=legs), 0.001)
+    f = _filter(3.0, 0.0)
+    seen = legs_update([f], scan, Pose2D(), DINGO.t_base[:2], lt, float(chi2.ppf(0.999, 2)))
+    assert seen == [not hidden]
+    if not hidden:
+        assert abs(f.x[1]) < 0.03
 
 
 def test_legs_belong_to_the_nearest_prediction_only():

@@ -223,6 +223,23 @@ def test_sole_offsets_by_facing_from_anthropometry_without_changing_the_scene():
     assert on[0].sole_offset == build_actors(sc, np.random.default_rng(0))[0].sole_offset
 
 
+def test_stereo_depth_noise_grows_as_range_squared_correlated_and_seeded():
+    from rpfd.sim.pixels.render import stereo_noise
+
+    d = np.zeros((240, 320), np.float32)
+    d[:, :100], d[:, 100:200], d[:, 200:300] = 1.0, 2.0, 4.0  # the last 20 columns: no surface
+    n = stereo_noise(d, np.random.default_rng(5), 0.1)
+    for z, cols in ((1.0, slice(10, 90)), (2.0, slice(110, 190)), (4.0, slice(210, 290))):
+        e = n[:, cols] - z
+        assert e.std() == pytest.approx(z * z * 0.1 / (400 * 0.05), rel=0.1)  # sigma_z = z^2 sigma_d / (f B)
+        assert abs(e.mean()) < 0.2 * e.std()
+    assert (n[:, 300:] == 0).all()  # no surface stays no surface
+    e = n[:, 210:290] - 4.0
+    assert np.corrcoef(e[:, :-1].ravel(), e[:, 1:].ravel())[0, 1] > 0.7  # neighbours share the matcher's window
+    np.testing.assert_array_equal(n, stereo_noise(d, np.random.default_rng(5), 0.1))
+    assert stereo_noise(d, np.random.default_rng(5), 0.0) is d
+
+
 # -- scores --------------------------------------------------------------------------
 
 def _truth(t, x, y=0.0, vis=1.0, others=()):

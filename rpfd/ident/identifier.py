@@ -166,6 +166,7 @@ class Identifier:
     PENDING_IOU = 0.3
     #: IoU from which two boxes are one detection (the usual same-object criterion)
     SAME_BOX_IOU = 0.5
+    CONTAINED = 0.7  # overlap (of the smaller box) from which a box counts as inside another (_overlaps)
 
     def __init__(self, cfg: IdentificationConfig, camera: CameraModel):
         self.cfg = cfg
@@ -397,7 +398,9 @@ class Identifier:
 
         Only the farther of two overlapping people has a crop mixed with the other's;
         the nearer one's vector is still its own (when it is nearer beyond the tracks'
-        uncertainty; otherwise either may be in front). A person who vanished this frame right
+        uncertainty; otherwise either may be in front), unless one box lies nearly inside the other
+        (more than ``CONTAINED`` of the smaller box: a merged detection, or one person right behind
+        the other), which mixes both. A person who vanished this frame right
         beside the followed one (unseen, within ``gate_m``, their last box overlapping but not
         the same box: a duplicate track of this detection is no one else) is behind it or
         merged into its detection: its crop may be mixed too.
@@ -418,8 +421,15 @@ class Identifier:
                     any_o = behind = True
                     break
                 continue
-            if overlap_fraction(tr.box, o.box) > lim:
+            frac = overlap_fraction(tr.box, o.box)
+            if frac > lim:
                 any_o = True
+                if frac > self.CONTAINED:
+                    # One box (nearly) inside the other: a detection that merged both people, or two people
+                    # at one bearing; the nearer's box then holds the other's pixels in every gap (between
+                    # the legs, beside the torso), so either crop is mixed.
+                    behind = True
+                    break
                 if r_tr is None:
                     r_tr = math.hypot(*pose.to_base(tr.x, tr.y))
                 # In front only if nearer beyond doubt: ranges within two std of each other (the two

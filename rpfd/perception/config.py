@@ -80,8 +80,10 @@ class LegsConfig(Section):
         False, description="make a leg-height depth scan from the depth stream (needs depth: source.realsense.depth, "
                            "or the simulated pixel world) and let the tracker locate close people from it")
     active_range_m: float = Field(
-        2.0, gt=0, description="the scan is made only while the target's estimate is nearer than this, or it was "
-                               "lost less than lost_hold_s ago nearer than this (the cost is spent only then)")
+        4.0, gt=0, description="the scan is made only while the target's estimate is nearer than this, or it was "
+                               "lost less than lost_hold_s ago nearer than this (the cost is spent only then): up to "
+                               "max_range_m the measured range of the legs also fixes the person's scale "
+                               "(tracker.prior.depth_views)")
     lost_hold_s: float = Field(3.0, ge=0, description="see active_range_m, s")
     scan_while_moving: bool = Field(
         False, description="also make the scan on every frame while the robot moves (its odometry between the last "
@@ -94,7 +96,9 @@ class LegsConfig(Section):
     max_height_m: float = Field(
         1.0, gt=0, description="highest point of the leg band, m (about the hips: at 0.5-1 m the camera sees no higher)")
     max_range_m: float = Field(
-        2.5, gt=0, description="reach of the scan on the ground, m (stereo depth error grows as range squared)")
+        4.0, gt=0, description="reach of the scan on the ground, m (stereo depth error grows as range squared: a "
+                               "D435's ~2 % at 4 m, 8 cm, still fixes a person's scale better than a low camera's "
+                               "image rows there)")
     bin_deg: float = Field(0.5, gt=0, le=10, description="bearing bin of the scan, deg")
     step_px: int | None = Field(
         None, ge=1, le=32, description="use every step_px-th depth pixel in u and v (cost ~ 1/step^2); null = the "

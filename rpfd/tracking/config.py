@@ -215,7 +215,8 @@ class LegsTrackingConfig(Section):
     """Close-range path: locate tracks from the leg cluster of the frame's depth scan (when it has one)."""
 
     enabled: bool = Field(True, description="use the frame's leg-height depth scan when there is one (perception.legs)")
-    max_range_m: float = Field(2.5, gt=0, description="tracks predicted farther than this are not looked for in the scan, m")
+    max_range_m: float = Field(4.0, gt=0, description="tracks predicted farther than this are not looked for in the "
+                               "scan, m (the fix's noise grows as range^2, depth_sigma_rel)")
     radius_m: float = Field(
         0.35, gt=0, description="cluster radius around the (moving) centre, m: half a stride plus a leg's width")
     clear_m: float = Field(

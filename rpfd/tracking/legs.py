@@ -23,6 +23,10 @@ UKF (eq. 5 with a 2-D measurement):
   placed there hides the second person (no birth next to a track);
 * **surface to centre**: depth sees the front of the legs; the person's ground point is about one
   leg radius (``surface_offset_m``) farther along the line of sight;
+* **not occluded**: a nearer surface (nearer than the cluster by more than ``radius_m``) within
+  ``clear_m`` of the cluster's edge in bearing may hide part of the legs; the visible part's mean
+  would pull the fix toward the unhidden side (a person walking past in front drags a standing
+  target's track sideways), so such a cluster gives no fix;
 * **noise**: R = diag(sigma_r^2, sigma_t^2) along / across the line of sight, sigma the
   cluster centre's spread around the person's ground point (``sigma_m``: stride, leg shape)
   plus stereo depth's error, which grows as range squared (``depth_sigma_rel`` r^2);
@@ -75,6 +79,23 @@ def leg_cluster(points: np.ndarray, centre: tuple[float, float], cfg: LegsTracki
     return c, inside
 
 
+def occluded_beside(points: np.ndarray, members: np.ndarray, c: np.ndarray, origin: np.ndarray,
+                    cfg: LegsTrackingConfig) -> bool:
+    """A scan point nearer than the cluster at ``c`` by more than ``radius_m`` lies within ``clear_m`` (at
+    the cluster's range) of the cluster's bearing extent: part of the legs may be hidden behind it."""
+    if len(members) == 0:
+        return False
+    r_c = float(np.hypot(*(c - origin)))
+    b = np.arctan2(members[:, 1] - origin[1], members[:, 0] - origin[0])
+    b_c = math.atan2(c[1] - origin[1], c[0] - origin[0])
+    rel = np.angle(np.exp(1j * (b - b_c)))  # bearings relative to the centre's, wrapped
+    margin = cfg.clear_m / max(r_c, 1e-3)
+    lo, hi = float(rel.min()) - margin, float(rel.max()) + margin
+    r_p = np.hypot(points[:, 0] - origin[0], points[:, 1] - origin[1])
+    rel_p = np.angle(np.exp(1j * (np.arctan2(points[:, 1] - origin[1], points[:, 0] - origin[0]) - b_c)))
+    return bool(((rel_p >= lo) & (rel_p <= hi) & (r_p < r_c - cfg.radius_m)).any())
+
+
 def cluster_measurement(c: np.ndarray, origin: np.ndarray, cfg: LegsTrackingConfig) -> tuple[np.ndarray, np.ndarray]:
     """z (2,) and R (2, 2) in base_link from a cluster centre seen from ``origin`` (the camera's ground point)."""
     ray = c - origin
@@ -121,6 +142,8 @@ def legs_update(filters: list["GatedUKF"], scan: DepthScan, pose: Pose2D, origin
         c, _ = found
         d = np.hypot(pred[:, 0] - c[0], pred[:, 1] - c[1])
         if int(np.argmin(d)) != i:  # nearer to another track's prediction: theirs
+            continue
+        if occluded_beside(pts, cand[((cand - c) ** 2).sum(axis=1) <= cfg.radius_m ** 2], c, origin, cfg):
             continue
         z, R = cluster_measurement(c, origin, cfg)
         sig = f.sigma_points()

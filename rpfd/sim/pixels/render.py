@@ -27,6 +27,11 @@ its pose in base_link, the robot's true pose in the world):
 
   (the same map as the body's at b = b_a, so the two parts join). G stays the person's location,
   under the body; the box bottom, the sole, is then where a camera would see it, nearer than G.
+* **Depth noise.** A stereo camera measures disparity d = f_d B / z to a fraction of a pixel, so its
+  depth error grows as the range squared: sigma_z = z^2 sigma_d / (f_d B) (:func:`stereo_noise`;
+  the D435: baseline B 0.05 m, depth focal f_d ~400 px, sigma_d ~0.1 px on a textured surface: 5 mm at
+  1 m, 2 cm at 2 m, 8 cm at 4 m). The error of neighbouring pixels is correlated (the matcher
+  compares windows): a white field blurred over ~1.5 px, renormalised. New each frame.
 * **Backdrop.** The floor (z = 0, a real texture tiled) and the walls of a room (vertical
   rectangles, real photos of empty scenes) are planes too, each drawn as the homography of its
   texture; above the walls is sky (depth 0 = no return, as a RealSense reports). The texture
@@ -265,6 +270,22 @@ class FrameRender:
     views: dict[int, BillboardView]
 
 
+def stereo_noise(depth: np.ndarray, rng: np.random.Generator, subpixel: float, focal_px: float = 400.0,
+                 baseline_m: float = 0.05, blur_px: float = 1.5) -> np.ndarray:
+    """``depth`` (float m, 0 = no surface) with a stereo camera's error (module docstring): each pixel moved
+    by sigma_z = z^2 subpixel / (focal_px baseline_m) times a unit-variance field correlated over ``blur_px``.
+    ``subpixel`` 0: the depth unchanged."""
+    if subpixel <= 0.0:
+        return depth
+    field = rng.standard_normal(depth.shape).astype(np.float32)
+    if blur_px > 0:
+        field = cv2.GaussianBlur(field, (0, 0), blur_px)
+        field *= float(2.0 * math.sqrt(math.pi) * blur_px)  # a blurred unit white field has variance 1/(4 pi b^2)
+    z = depth.astype(np.float32)
+    out = z + field * (z * z) * np.float32(subpixel / (focal_px * baseline_m))
+    return np.where(z > 0, np.maximum(out, 0.0), 0.0).astype(np.float32)
+
+
 def _behind(rgba: np.ndarray, hm: np.ndarray) -> bool:
     """A corner of the sprite is beside or behind the camera (nearer than Z_NEAR to its plane)."""
     sh, sw = rgba.shape[:2]
@@ -393,4 +414,4 @@ def render_billboards(camera: CameraModel, pose: Pose2D, backdrop: Backdrop, bil
 
 
 __all__ = ["Backdrop", "Plane", "Billboard", "BillboardView", "FrameRender", "render_billboards",
-           "billboard_homography", "foot_homography", "ankle_row", "pixel_rays", "mip_pyramid", "rot_world_optical"]
+           "billboard_homography", "foot_homography", "stereo_noise", "ankle_row", "pixel_rays", "mip_pyramid", "rot_world_optical"]

@@ -37,7 +37,7 @@ from rpfd.sim.body import BodyShape
 from rpfd.sim.people import Walker
 from rpfd.sim.pixels.backdrops import RoomSpec, make_backdrop
 from rpfd.sim.pixels.photos import PHOTOS, Cutout, CutoutFrame, load_cutout
-from rpfd.sim.pixels.render import Billboard, FrameRender, pixel_rays, render_billboards
+from rpfd.sim.pixels.render import Billboard, FrameRender, pixel_rays, render_billboards, stereo_noise
 from rpfd.sim.scenario import PersonSpec, RobotSegment, noisy_odometry, robot_trajectory
 from rpfd.types import Pose2D
 
@@ -80,6 +80,9 @@ class PixelScene(Section):
     people: list[PixelPerson] = Field(..., min_length=1, description="people[0] is the target")
     room: RoomSpec = Field(default_factory=RoomSpec, description="the backdrop")
     stature_range: tuple[float, float] = Field((1.6, 1.9), description="random stature of people without one, m")
+    depth_subpixel: float = Field(0.1, ge=0, le=2.0, description="stereo depth's disparity error, px (the depth "
+                                  "error grows as range^2: a D435's baseline 0.05 m and depth focal ~400 px give 5 mm at "
+                                  "1 m, 8 cm at 4 m with 0.1); 0 = exact depth")
     feet: bool = Field(True, description="draw each person's feet on a ramp to their nearest sole, nearer the camera "
                        "than their location by a random foot of their stature and photo's facing (toes facing the "
                        "camera, heels facing away, half the feet's spacing side-on); false: the whole photo in one "
@@ -203,6 +206,7 @@ class SceneRenderer:
         self.scene, self.seed = scene, seed
         rng = np.random.default_rng(seed)
         rng_people, self._rng_odom = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 2))
+        self._rng_depth = np.random.default_rng([seed, 2])  # its own stream: the scene's draws are unchanged
         self.camera = scene.camera.model()
         self.rays = pixel_rays(self.camera)
         self.backdrop = make_backdrop(scene.room)
@@ -220,7 +224,8 @@ class SceneRenderer:
         odom = noisy_odometry(sc.robot, times, sc, self._rng_odom)
         for k, t in enumerate(times):
             fr = self.render_at(poses[k], float(t))
-            yield RenderedFrame(float(t), fr.image, fr.depth, frame_truth(float(t), fr, self.actors, poses[k]),
+            depth = stereo_noise(fr.depth, self._rng_depth, sc.depth_subpixel)
+            yield RenderedFrame(float(t), fr.image, depth, frame_truth(float(t), fr, self.actors, poses[k]),
                                 odom[k], fr)
 
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from rpfd.geometry import CameraModel
-from rpfd.sim.pixels.render import pixel_rays, render_billboards
+from rpfd.sim.pixels.render import pixel_rays, render_billboards, stereo_noise
 from rpfd.sim.pixels.scenes import PRESETS, build_actors
 from rpfd.sim.pixels.backdrops import make_backdrop
 from rpfd.sim.world import SimMetrics, SimWorld
@@ -39,6 +39,7 @@ class PixelWorld(SimWorld):
         self.cfg, self.driver, self.camera, self.pixel_scene = cfg, driver, camera, scene
         rng = np.random.default_rng(cfg.seed)
         self.actors = build_actors(scene, np.random.default_rng(rng.integers(0, 2**63)))
+        self._rng_depth = np.random.default_rng([cfg.seed, 2])  # the stereo noise's own stream
         self.people = [a for a in self.actors if a.key >= 0]  # the referee's people (panels are nobody)
         self.backdrop = make_backdrop(scene.room)
         self.rays = pixel_rays(camera)
@@ -82,7 +83,8 @@ class PixelWorld(SimWorld):
         self.frame_index += 1
         depth = None
         if self.cfg.pixels.depth:
-            depth = np.clip(np.round(fr.depth * 1000.0), 0, 65535).astype(np.uint16)
+            noisy = stereo_noise(fr.depth, self._rng_depth, self.pixel_scene.depth_subpixel)
+            depth = np.clip(np.round(noisy * 1000.0), 0, 65535).astype(np.uint16)
         return Frame(index=self.frame_index, media_t=self.t, image=fr.image, t=t, odom=odom, depth=depth,
                      depth_scale=0.001 if depth is not None else None)
 
