@@ -196,7 +196,7 @@ def test_feet_ramp_puts_the_sole_nearer_the_camera_and_joins_the_body(pose):
     feet = render_billboards(camera, pose, bd, [bb]).views[0]
     assert feet.base_xy == pytest.approx(flat.base_xy)
     assert feet.box[1] == flat.box[1]
-    assert feet.box[3] >= flat.box[3] + 1  # ~2 px lower at 4 m
+    assert feet.box[3] >= flat.box[3] + 1  # ~1.5 px lower at 4 m
     assert feet.box[3] == pytest.approx(uv[1], abs=1.5)
     assert feet.visible == pytest.approx(flat.visible, abs=0.03)
 
