@@ -208,21 +208,28 @@ class BillboardView:
     depth: float  # optical-frame z of G
 
 
-def billboard_homography(camera: CameraModel, pose: Pose2D, bb: Billboard, sprite_w: int):
-    """(Hm sprite px -> image px, plane normal n in the optical frame, n . G_c, metres per sprite px, foot_x)."""
+def _billboard_axes(camera: CameraModel, pose: Pose2D, bb: Billboard, sprite_w: int):
+    """The frame both of a billboard's planes are built in: (metres per sprite px, R_cam_world, camera
+    centre C, ground point G, horizontal line of sight C -> G, e_right, e_up, the ground column foot_x)."""
     sp = bb.sprite
     s = bb.stature * bb.height_fraction / max(sp.sole_row - sp.head_row, 1.0)
     r_wo, c = rot_world_optical(camera, pose)
-    r_cw = r_wo.T
     g = np.array([bb.ground[0], bb.ground[1], 0.0])
-    los = g[:2] - c[:2]
+    los = g - c
+    los[2] = 0.0
     los /= max(float(np.linalg.norm(los)), 1e-9)
     e_right = np.array([los[1], -los[0], 0.0])
     e_up = np.array([0.0, 0.0, 1.0])
     foot_x = (sprite_w - sp.foot_x) if bb.mirror else sp.foot_x
-    m = np.column_stack([s * e_right, -s * e_up, g - foot_x * s * e_right + sp.sole_row * s * e_up - c])
+    return s, r_wo.T, c, g, los, e_right, e_up, foot_x
+
+
+def billboard_homography(camera: CameraModel, pose: Pose2D, bb: Billboard, sprite_w: int):
+    """(Hm sprite px -> image px, plane normal n in the optical frame, n . G_c, metres per sprite px, foot_x)."""
+    s, r_cw, c, g, los, e_right, e_up, foot_x = _billboard_axes(camera, pose, bb, sprite_w)
+    m = np.column_stack([s * e_right, -s * e_up, g - foot_x * s * e_right + bb.sprite.sole_row * s * e_up - c])
     hm = camera.K @ r_cw @ m
-    n_c = r_cw @ np.array([los[0], los[1], 0.0])
+    n_c = r_cw @ los
     g_c = r_cw @ (g - c)
     return hm, n_c, float(n_c @ g_c), s, foot_x
 
@@ -242,17 +249,8 @@ def foot_homography(camera: CameraModel, pose: Pose2D, bb: Billboard, sprite_w: 
     docstring): rows below ``b_a`` lie on the plane from the ankle line down to the sole ``bb.sole_offset``
     nearer the camera."""
     sp = bb.sprite
-    s = bb.stature * bb.height_fraction / max(sp.sole_row - sp.head_row, 1.0)
-    r_wo, c = rot_world_optical(camera, pose)
-    r_cw = r_wo.T
-    g = np.array([bb.ground[0], bb.ground[1], 0.0])
-    los2 = g[:2] - c[:2]
-    los2 /= max(float(np.linalg.norm(los2)), 1e-9)
-    los = np.array([los2[0], los2[1], 0.0])
-    e_right = np.array([los2[1], -los2[0], 0.0])
-    e_up = np.array([0.0, 0.0, 1.0])
+    s, r_cw, c, g, los, e_right, e_up, foot_x = _billboard_axes(camera, pose, bb, sprite_w)
     k = bb.sole_offset / max(sp.sole_row - b_a, 1e-6)
-    foot_x = (sprite_w - sp.foot_x) if bb.mirror else sp.foot_x
     col_b = -s * e_up - k * los
     m = np.column_stack([s * e_right, col_b, g - foot_x * s * e_right + sp.sole_row * s * e_up + b_a * k * los - c])
     hm = camera.K @ r_cw @ m
@@ -286,23 +284,22 @@ def stereo_noise(depth: np.ndarray, rng: np.random.Generator, subpixel: float, f
     return np.where(z > 0, np.maximum(out, 0.0), 0.0).astype(np.float32)
 
 
-def _behind(rgba: np.ndarray, hm: np.ndarray) -> bool:
-    """A corner of the sprite is beside or behind the camera (nearer than Z_NEAR to its plane)."""
+def _corners(rgba: np.ndarray, hm: np.ndarray) -> np.ndarray:
+    """The sprite's four corners through ``hm``, homogeneous image coordinates (4, 3)."""
     sh, sw = rgba.shape[:2]
-    corners = np.array([[0, 0, 1], [sw, 0, 1], [sw, sh, 1], [0, sh, 1]], float) @ hm.T
-    return bool((corners[:, 2] <= Z_NEAR).any())
+    return np.array([[0, 0, 1], [sw, 0, 1], [sw, sh, 1], [0, sh, 1]], float) @ hm.T
 
 
-def _draw_part(camera: CameraModel, rgba: np.ndarray, hm: np.ndarray, n_c: np.ndarray, nd: float,
-               rays: np.ndarray, acc: np.ndarray, depth: np.ndarray):
-    """Composite one planar sprite (homography ``hm``) into ``acc`` and its exact depth into ``depth``.
+def _draw_part(camera: CameraModel, rgba: np.ndarray, hm: np.ndarray, corners: np.ndarray, n_c: np.ndarray,
+               nd: float, rays: np.ndarray, acc: np.ndarray, depth: np.ndarray):
+    """Composite one planar sprite (homography ``hm``, its :func:`_corners`) into ``acc`` and its exact depth
+    into ``depth``.
 
     Returns (its whole projected area in image px, in the image or not; the (x0, y0) of its box in the
-    image or None; its own mask there). The caller checks :func:`_behind` first.
+    image or None; its own mask there). The caller has checked that no corner is behind the camera.
     """
     W, H = camera.width, camera.height
     sh, sw = rgba.shape[:2]
-    corners = np.array([[0, 0, 1], [sw, 0, 1], [sw, sh, 1], [0, sh, 1]], float) @ hm.T
     cpx = corners[:, :2] / corners[:, 2:3]
     x0, y0 = max(0, int(math.floor(cpx[:, 0].min()))), max(0, int(math.floor(cpx[:, 1].min())))
     x1, y1 = min(W, int(math.ceil(cpx[:, 0].max())) + 1), min(H, int(math.ceil(cpx[:, 1].max())) + 1)
@@ -372,13 +369,14 @@ def render_billboards(camera: CameraModel, pose: Pose2D, backdrop: Backdrop, bil
             feet[:max(split - 1, 0), :, 3] = 0
             fh, fn, fd = foot_homography(camera, pose, bb, sw, b_a)
             parts = [(body, hm, n_c, nd), (feet, fh, fn, fd)]
-        if any(_behind(part, hp) for part, hp, _, _ in parts):  # beside or behind the camera: not drawn
+        corners = [_corners(part, hp) for part, hp, _, _ in parts]
+        if any((cn[:, 2] <= Z_NEAR).any() for cn in corners):  # beside or behind the camera: not drawn
             views[bb.key] = empty
             continue
         own_all = []  # (roi origin, mask) of each drawn part
         area = 0.0
-        for part, hp, pn, pd in parts:
-            a_part, origin, m = _draw_part(camera, part, hp, pn, pd, rays, acc, depth)
+        for (part, hp, pn, pd), cn in zip(parts, corners):
+            a_part, origin, m = _draw_part(camera, part, hp, cn, pn, pd, rays, acc, depth)
             area += a_part
             if origin is not None:
                 own_all.append((origin, m))
