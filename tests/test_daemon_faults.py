@@ -15,20 +15,29 @@ from rpfd.daemon.pipeline import EXIT_DRIVER, Daemon
 from rpfd.mcaplog import LogReader, McapLogger
 
 
-def test_camera_stall_stops_the_wheels(tmp_path):
+def _camera_run(tmp_path, src, legs: bool = False):
+    """3 s of the daemon in real time on frames from ``src`` (as a camera source), a recording mock driver:
+    (profile, daemon, driver, the commands that moved the wheels)."""
     prof = sim_profile(tmp_path)
-    prof.source.kind = "webcam"  # any real-time camera source; the frames come from StallingSource
+    prof.source.kind = "webcam"  # any real-time camera source; the frames come from src
+    if legs:  # the close-range path (the profile's own setting otherwise)
+        prof.perception.legs.enabled = True
     prof.daemon.duration_s = 3.0
     prof.logging.enabled = False
     cfg = prof.driver.model_copy(deep=True)
     cfg.mock.realtime = True
     drv = RecordingMock(cfg)
-    src = StallingSource(stall_after=1.2)
     d = Daemon(prof, driver=drv, source=src, install_signals=False)
     res = clock.run(d.run())
     assert res.exit_code == 0 and res.reason == "duration reached"
     moving = [c for c in drv.calls if c[1] == "command" and (abs(c[2][0]) > 1e-3 or abs(c[2][2]) > 1e-3)]
     assert moving, "the robot should have driven while it saw the person"
+    return prof, d, drv, moving
+
+
+def test_camera_stall_stops_the_wheels(tmp_path):
+    src = StallingSource(stall_after=1.2)
+    prof, d, drv, _ = _camera_run(tmp_path, src)
     timeout = prof.safety.perception_timeout_s
     # margin: the last frame's tracking may finish a little after the stall began (a loaded CPU)
     late = [c for c in drv.calls if c[0] > src.stalled_at + timeout + 0.5]
@@ -51,21 +60,9 @@ def test_a_depth_stream_that_never_starts_stops_the_wheels(tmp_path, promised):
                 self.first_read = time.monotonic()
             return super().read()
 
-    prof = sim_profile(tmp_path)
-    prof.source.kind = "webcam"  # a real-time camera source; the frames come from ColourOnly
-    prof.perception.legs.enabled = True
-    prof.daemon.duration_s = 3.0
-    prof.logging.enabled = False
-    cfg = prof.driver.model_copy(deep=True)
-    cfg.mock.realtime = True
-    drv = RecordingMock(cfg)
     src = ColourOnly(stall_after=60.0)
-    d = Daemon(prof, driver=drv, source=src, install_signals=False)
-    res = clock.run(d.run())
-    assert res.exit_code == 0 and res.reason == "duration reached"
+    prof, d, drv, moving = _camera_run(tmp_path, src, legs=True)
     assert d.control.depth_expected is promised
-    moving = [c for c in drv.calls if c[1] == "command" and (abs(c[2][0]) > 1e-3 or abs(c[2][2]) > 1e-3)]
-    assert moving, "the robot should have driven while it saw the person"
     counted = d.stages.safety.counters.get("stale depth", 0)
     if not promised:
         assert counted == 0 and moving[-1][0] > src.first_read + 2.0  # drove on to the end

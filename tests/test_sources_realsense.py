@@ -1,5 +1,6 @@
 """RealSense source through pyrealsense2's software_device: the real SDK path, no camera."""
 
+import contextlib
 import logging
 import threading
 import time
@@ -94,10 +95,7 @@ def test_frames_and_device_intrinsics():
 
 
 def test_depth_is_attached_when_enabled():
-    cam = SoftwareCamera(depth=True)
-    src = RealSenseSource(_cfg(depth=True), find_device=lambda: cam.dev)
-    src.open()
-    try:
+    with _paired() as (cam, src):
         cam.feed(7)
         time.sleep(0.05)
         cam.feed(8)
@@ -105,8 +103,6 @@ def test_depth_is_attached_when_enabled():
         f2 = src.read() if f.depth is None else f
         assert f2.depth is not None and f2.depth.dtype == np.uint16 and f2.depth.shape == (H, W)
         assert f2.depth_scale == pytest.approx(0.001)
-    finally:
-        src.close()
 
 
 def test_depth_is_promised_as_configured_even_by_a_camera_without_it():
@@ -185,6 +181,14 @@ def _depth_value(f):
     return None if f.depth is None else int(f.depth[0, 0])
 
 
+@contextlib.contextmanager
+def _paired(**cfg):
+    """A software camera with depth and a RealSense source open on it, ``cfg`` its settings; closed after."""
+    cam = SoftwareCamera(depth=True)
+    with RealSenseSource(_cfg(depth=True, **cfg), find_device=lambda: cam.dev) as src:
+        yield cam, src
+
+
 def _run(cam, src, events):
     """Push ("d", ts, value) / ("c", ts) events in order; read a frame after each colour one. The depth
     value each colour frame got (None: no depth)."""
@@ -203,10 +207,7 @@ def _run(cam, src, events):
 def test_depth_is_paired_by_timestamp_not_by_queue_order():
     """Out of step (colour 12 ms after depth), a dropped depth frame, depth running ahead: each colour frame
     gets the depth frame nearest to it in device time if within half a period, else none."""
-    cam = SoftwareCamera(depth=True)
-    src = RealSenseSource(_cfg(depth=True), find_device=lambda: cam.dev)
-    src.open()
-    try:
+    with _paired() as (cam, src):
         got = _run(cam, src, [
             ("d", 0.0, 100), ("d", P, 101), ("c", 12.0),          # nearest 0 (12 ms); 33.3 is 21 ms off
             ("d", 2 * P, 102), ("c", P + 12.0),                    # 101, not 102 (the newest queued)
@@ -217,15 +218,10 @@ def test_depth_is_paired_by_timestamp_not_by_queue_order():
         ])
         assert got == [100, 101, None, 104, 106]
         assert src.status["depth_unmatched"] == 1
-    finally:
-        src.close()
 
 
 def test_depth_from_long_before_or_after_is_not_attached():
-    cam = SoftwareCamera(depth=True)
-    src = RealSenseSource(_cfg(depth=True, depth_wait_s=0.05), find_device=lambda: cam.dev)
-    src.open()
-    try:
+    with _paired(depth_wait_s=0.05) as (cam, src):
         got = _run(cam, src, [
             ("d", 0.0, 100), ("c", 0.0),        # paired
             ("d", 1.0 * P, 101),                # the last depth before depth stalls
@@ -235,29 +231,19 @@ def test_depth_from_long_before_or_after_is_not_attached():
             ("d", 33 * P + 2.0, 133), ("c", 33 * P),  # depth of the instant again -> paired
         ])
         assert got == [100, None, None, None, 133]
-    finally:
-        src.close()
 
 
 def test_a_tighter_tolerance_leaves_frames_out_of_step_without_depth():
-    cam = SoftwareCamera(depth=True)
-    src = RealSenseSource(_cfg(depth=True, depth_tolerance_s=0.005), find_device=lambda: cam.dev)
-    src.open()
-    try:
+    with _paired(depth_tolerance_s=0.005) as (cam, src):
         got = _run(cam, src, [("d", 0.0, 100), ("d", P, 101), ("c", 12.0),   # 12 ms > 5 ms
                               ("d", 2 * P, 102), ("c", 2 * P + 4.0)])         # 4 ms: paired
         assert got == [None, 102]
-    finally:
-        src.close()
 
 
 def test_colour_frame_waits_briefly_for_its_depth_frame():
     """Depth arriving just after its colour frame is still paired; a depth stream that has stopped costs each
     colour frame at most depth_wait_s (one frame period by default)."""
-    cam = SoftwareCamera(depth=True)
-    src = RealSenseSource(_cfg(depth=True), find_device=lambda: cam.dev)
-    src.open()
-    try:
+    with _paired() as (cam, src):
         cam.push_depth(0.0, 100)
         cam.push_color(P, 0)  # depth 0 is a period away: a depth frame near P may be on its way
         th = threading.Timer(0.01, lambda: cam.push_depth(P + 3.0, 101))
@@ -269,23 +255,16 @@ def test_colour_frame_waits_briefly_for_its_depth_frame():
         cam.push_color(2 * P, 0)  # no depth comes
         f = src.read()
         assert f.depth is None and time.monotonic() - t0 < 0.2
-    finally:
-        src.close()
 
 
 def test_depth_stamped_in_another_time_domain_is_not_compared(caplog):
-    cam = SoftwareCamera(depth=True)
-    src = RealSenseSource(_cfg(depth=True, depth_wait_s=0.0), find_device=lambda: cam.dev)
-    src.open()
-    try:
+    with _paired(depth_wait_s=0.0) as (cam, src):
         with caplog.at_level(logging.WARNING, logger="rpfd.sources.realsense"):
             cam.push_depth(0.0, 100, domain=rs.timestamp_domain.system_time)
             time.sleep(0.02)
             cam.push_color(0.0, 0)  # hardware_clock: the same number, not the same clock
             assert src.read().depth is None
         assert "hardware_clock" in caplog.text and "system_time" in caplog.text
-    finally:
-        src.close()
 
 
 def test_depth_from_before_a_reconnection_is_not_paired_after_it():
