@@ -120,7 +120,9 @@ name: sim  # profile name, logged with every run
 #     min_points: 4  # fewest scan points (bearing bins) a cluster needs
 #     box_margin: 0.1  # a track matched to a detection looks for its legs only among the scan points under that detection's box, widened by this fraction of its width on each side (two people side by side are two clusters, not one between them)
 #     iterations: 4  # mean-shift steps from the predicted position
-#     surface_offset_m: 0.05  # depth sees the front of the legs; the ground point is this much farther along the line of sight (about a leg's radius), m
+#     range_quantile: 0.75  # the fix's range is this quantile of the cluster points' ranges: the scan keeps each bearing's nearest surface at any height, so the cluster's mean lies 0.07 m (standing) to 0.2 m (walking, side-on) in front of the person, its far part ~0.05-0.1 m in every pose
+#     surface_offset_m: 0.08  # the person's ground point lies this much farther along the line of sight than the range_quantile of their legs' surface from 1.5 m on, where the band shows thighs and hips (a thigh's edge, the back leg's hip), m
+#     surface_offset_near_m: 0.04  # the same at 0.5 m, where the low camera sees only shins and knees (0.66 of a shin's ~0.055 m radius); linear in range between 0.5 and 1.5 m, m
 #     sigma_m: 0.08  # std of the cluster centre about the person's ground point (stride, leg shape), m
 #     depth_sigma_rel: 0.01  # stereo depth error std per m^2 of range (RealSense D435: ~1 % at 1 m, as range^2)
 #   obstacles:  # Depth stop's input: what the frame's leg-height depth scan shows near the robot that no track owns.

@@ -23,14 +23,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--height-error", type=float, default=0.0, help="the tracker's camera height is off by this, m")
     p.add_argument("--sensitivity", action="store_true", help="nominal, pitch +-1 deg and height +-2 cm")
     p.add_argument("--per-sequence", action="store_true", help="also one line per sequence")
+    p.add_argument("--depth", action="store_true",
+                   help="the frames also carry the depth camera's leg-height scan (the Dingo with perception.legs on)")
 
 
-def family_sequences(n: int | None = None, camera: str = "d435"):
+def family_sequences(n: int | None = None, camera: str = "d435", depth: bool = False):
     """(member, generated sequence) of the family's first n members (all by default)."""
     from rpfd.sim.family import FAMILY_SIZE, family
     from rpfd.sim.scenario import generate
 
-    return [(m, generate(m.config, m.seed)) for m in family(FAMILY_SIZE if n is None else n, camera)]
+    return [(m, generate(m.config, m.seed)) for m in family(FAMILY_SIZE if n is None else n, camera, depth)]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,9 +41,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.members is not None and args.members < 1:
         raise RpfdError(f"--members must be >= 1 (got {args.members})")
-    seqs = family_sequences(args.members, args.camera)
+    seqs = family_sequences(args.members, args.camera, args.depth)
     cases = SENSITIVITY if args.sensitivity else (("", args.pitch_error, args.height_error),)
-    print(f"## family: {len(seqs)} sequences, camera {args.camera}; cells: ALE m / recall / median range bias")
+    print(f"## family: {len(seqs)} sequences, camera {args.camera}{', depth scan' if args.depth else ''}; "
+          "cells: ALE m / recall / median range bias")
     results = {}
     for m in args.methods:
         for label, dp, dh in cases:

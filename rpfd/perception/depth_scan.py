@@ -76,6 +76,14 @@ class DepthScanner:
         self._dxy = np.hypot(self._d[:, 0], self._d[:, 1])
         self._shape = (h, w)
 
+    def sample_pixels(self, h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, columns) of the pixels a depth image of h x w is read at, in the order :meth:`scan` reads
+        them (a simulated depth camera need only render those)."""
+        if self._shape != (h, w):
+            self._rays(h, w)
+        vv, uu = np.mgrid[self._rows, self._cols]
+        return vv.reshape(-1), uu.reshape(-1)
+
     def scan(self, depth: np.ndarray, depth_scale: float) -> DepthScan:
         """The scan of one depth image (uint16 or float units, times ``depth_scale`` = metres)."""
         d = np.asarray(depth)

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rpfd.camera import CameraConfig
+from rpfd.sim.depth import DepthScanSim
 from rpfd.sim.render import RenderNoise
 from rpfd.sim.scenario import BodySpec, PersonSpec, ScenarioConfig
 
@@ -129,8 +130,9 @@ def _walk(kind: str, rng: np.random.Generator) -> tuple[dict, float]:
     return dict(waypoints=wp, dwell=dwell, speed=speed, final_heading_deg=0.0), 40.0
 
 
-def member(index: int, camera: str = "d435") -> FamilyMember:
-    """Member ``index`` of the family (the same for ever: drawn from its own seed)."""
+def member(index: int, camera: str = "d435", depth: bool = False) -> FamilyMember:
+    """Member ``index`` of the family (the same for ever: drawn from its own seed); ``depth``: the frames also
+    carry the depth camera's leg-height scan (:mod:`rpfd.sim.depth`; the same detections)."""
     if index < 0:
         raise ValueError(f"family member index must be >= 0, got {index}")
     if camera not in CAMERAS:
@@ -146,10 +148,11 @@ def member(index: int, camera: str = "d435") -> FamilyMember:
     cfg = ScenarioConfig(
         name=f"family-{index:02d}",
         description=f"randomised body #{index}: {walk} walk, {convention} boxes",
-        camera=CAMERAS[camera], duration=duration, people=[target], noise=noise)
+        camera=CAMERAS[camera], duration=duration, people=[target], noise=noise,
+        depth=DepthScanSim() if depth else None)
     return FamilyMember(index, cfg, convention, walk, child)
 
 
-def family(n: int = FAMILY_SIZE, camera: str = "d435") -> list[FamilyMember]:
+def family(n: int = FAMILY_SIZE, camera: str = "d435", depth: bool = False) -> list[FamilyMember]:
     """The fixed regression set: members 0..n-1."""
-    return [member(i, camera) for i in range(n)]
+    return [member(i, camera, depth) for i in range(n)]

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from pydantic import Field
 
@@ -44,6 +44,9 @@ from rpfd.geometry import CameraModel
 from rpfd.sim.body import silhouette
 from rpfd.sim.people import Person
 from rpfd.types import COCO17, Detection, FrameObservations, Pose2D
+
+if TYPE_CHECKING:
+    from rpfd.sim.depth import LegScanSim
 
 _LR_PAIRS = [(1, 2), (3, 4), (5, 6), (7, 8), (9, 10), (11, 12), (13, 14), (15, 16)]
 # Per-keypoint spread of COCO's keypoint annotations (the OKS sigmas, Lin et al. 2014), relative
@@ -284,10 +287,12 @@ def _obstacle_masks(camera: CameraModel, robot_pose: Pose2D, obstacles, rh: int,
 
 def render_frame(camera: CameraModel, robot_pose: Pose2D, people: list[Person], t: float,
                  rng: np.random.Generator, noise: RenderNoise | None = None,
-                 odom: Pose2D | None = None, obstacles: list[Obstacle] | None = None) -> RenderResult:
+                 odom: Pose2D | None = None, obstacles: list[Obstacle] | None = None,
+                 scanner: "LegScanSim | None" = None, scan_rng: np.random.Generator | None = None) -> RenderResult:
     """Render one frame; see the module docstring. ``robot_pose`` is the true pose in the world
     (odom) frame; ``odom`` (possibly noisy) is copied into the frame as the robot's own estimate;
-    ``obstacles`` (world frame) hide the people behind them.
+    ``obstacles`` (world frame) hide the people behind them. With ``scanner`` the frame also gets the
+    depth camera's leg-height scan of the same world (:mod:`rpfd.sim.depth`; noise from ``scan_rng``).
     """
     noise = noise or RenderNoise()
     W, H = camera.width, camera.height
@@ -297,6 +302,7 @@ def render_frame(camera: CameraModel, robot_pose: Pose2D, people: list[Person], 
 
     # Geometry of every present person in the optical frame.
     items = []
+    scan_people: list[tuple[np.ndarray, float]] = []  # (joints in base_link, width): the depth scan's bodies
     for p in people:
         st = p.state(t)
         if not st.present:
@@ -305,9 +311,11 @@ def render_frame(camera: CameraModel, robot_pose: Pose2D, people: list[Person], 
         base_xy = tuple(world_to_base(np.array([st.x, st.y, 0.0]), robot_pose)[:2].tolist())
         o_cam = camera.base_to_cam(world_to_base(outline, robot_pose))
         s_cam = camera.base_to_cam(world_to_base(soles, robot_pose))
-        j_cam = camera.base_to_cam(world_to_base(joints, robot_pose))
+        j_base = world_to_base(joints, robot_pose)
+        j_cam = camera.base_to_cam(j_base)
         depth = float(camera.base_to_cam(np.array([base_xy[0], base_xy[1], 0.53 * p.shape.stature]))[2])
         items.append((depth, p, base_xy, o_cam, s_cam, j_cam))
+        scan_people.append((j_base, p.shape.width))
     items.sort(key=lambda it: it[0])
 
     label = np.full((rh, rw), -1, dtype=np.int16)
@@ -448,6 +456,12 @@ def render_frame(camera: CameraModel, robot_pose: Pose2D, people: list[Person], 
         if pid >= 0:
             views[pid].detection_index = k
     frame = FrameObservations(t=float(t), detections=dets, odom=odom, image_size=(W, H))
+    if scanner is not None:
+        panels = []
+        for ob in obstacles or ():
+            ends = world_to_base(np.array([[ob.x1, ob.y1, 0.0], [ob.x2, ob.y2, 0.0]]), robot_pose)
+            panels.append((ends[0, :2], ends[1, :2], ob.height))
+        frame.scan = scanner.scan(scan_people, panels, scan_rng)
     return RenderResult(frame=frame, person_ids=ids, views=views)
 
 

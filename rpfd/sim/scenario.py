@@ -28,6 +28,7 @@ from rpfd.geometry import CameraModel
 from rpfd.io.observations import GroundTruth, PersonTruth, TargetTruth
 from rpfd.sim import people as P
 from rpfd.sim.body import ANKLE_LIFT, H_ANKLE, H_HIP, H_KNEE, H_SHOULDER, SIDE_WIDTH, BodyShape
+from rpfd.sim.depth import DepthScanSim, LegScanSim
 from rpfd.sim.render import Obstacle, RenderNoise, render_frame
 from rpfd.types import FrameObservations, Pose2D
 
@@ -103,6 +104,9 @@ class ScenarioConfig(Section):
     people: list[PersonSpec] = Field(..., min_length=1, description="the walkers; people[0] is the target")
     obstacles: list[Obstacle] = Field(default_factory=list, description="static occluders (world frame)")
     noise: RenderNoise = Field(default_factory=RenderNoise, description="the simulated detector's noise")
+    depth: DepthScanSim | None = Field(None, description="also simulate the depth camera's leg-height scan of every "
+                                       "frame (rpfd.sim.depth), as a robot with the close-range path on "
+                                       "(perception.legs) gets it; null = no depth (the presets)")
     feature_dim: int = Field(32, ge=2, le=4096, description="length of the appearance vectors")
     feature_noise: float = Field(0.15, ge=0, description="per-frame appearance noise")
     feature_drift: float = Field(0.2, ge=0, description="stationary std of the slow appearance drift")
@@ -237,11 +241,14 @@ def generate(cfg: ScenarioConfig, seed: int = 0) -> Sequence:
     target_named = False
     kept: list[Pose2D] = []
     rng_drop = np.random.default_rng(rng.integers(0, 2**63))
+    # Drawn last: a scenario with depth keeps every other draw of the same scenario without it.
+    rng_depth = np.random.default_rng(rng.integers(0, 2**63))
+    scanner = LegScanSim(camera, cfg.depth) if cfg.depth is not None else None
     for k, t in enumerate(times):
         if k > 0 and cfg.frame_drop > 0 and rng_drop.random() < cfg.frame_drop:
             continue
         res = render_frame(camera, poses[k], people, float(t), rng_render, cfg.noise, odom=odom[k],
-                           obstacles=cfg.obstacles)
+                           obstacles=cfg.obstacles, scanner=scanner, scan_rng=rng_depth)
         tv = res.views.get(0)
         if not target_named and tv is not None and tv.detection_index is not None:
             res.frame.target = tv.detection_index

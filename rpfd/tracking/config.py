@@ -229,9 +229,18 @@ class LegsTrackingConfig(Section):
                                      "under that detection's box, widened by this fraction of its width on each side "
                                      "(two people side by side are two clusters, not one between them)")
     iterations: int = Field(4, ge=1, le=20, description="mean-shift steps from the predicted position")
+    range_quantile: float = Field(
+        0.75, ge=0.5, le=1.0, description="the fix's range is this quantile of the cluster points' ranges: the scan "
+                                          "keeps each bearing's nearest surface at any height, so the cluster's mean "
+                                          "lies 0.07 m (standing) to 0.2 m (walking, side-on) in front of the person, "
+                                          "its far part ~0.05-0.1 m in every pose")
     surface_offset_m: float = Field(
-        0.05, ge=0, le=0.3, description="depth sees the front of the legs; the ground point is this much farther "
-                                        "along the line of sight (about a leg's radius), m")
+        0.08, ge=0, le=0.3, description="the person's ground point lies this much farther along the line of sight "
+                                        "than the range_quantile of their legs' surface from 1.5 m on, where the "
+                                        "band shows thighs and hips (a thigh's edge, the back leg's hip), m")
+    surface_offset_near_m: float = Field(
+        0.04, ge=0, le=0.3, description="the same at 0.5 m, where the low camera sees only shins and knees (0.66 of a "
+                                        "shin's ~0.055 m radius); linear in range between 0.5 and 1.5 m, m")
     sigma_m: float = Field(
         0.08, gt=0, description="std of the cluster centre about the person's ground point (stride, leg shape), m")
     depth_sigma_rel: float = Field(

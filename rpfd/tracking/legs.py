@@ -21,8 +21,16 @@ UKF (eq. 5 with a 2-D measurement):
   points whose image column lies under that detection's box (``box_margin`` wider each side): two
   people walking side by side, 0.5 m apart, otherwise make one cluster between them, and the track
   placed there hides the second person (no birth next to a track);
-* **surface to centre**: depth sees the front of the legs; the person's ground point is about one
-  leg radius (``surface_offset_m``) farther along the line of sight;
+* **surface to centre**: depth sees the front of the body at leg height, and the scan keeps the
+  *nearest* surface of each bearing bin at any height of its band. The cluster's mean is therefore
+  pulled toward the camera by more than a leg's radius, and by how much depends on the pose: standing
+  facing the robot ~0.07 m (a thigh's front, (pi/4) r averaged over its width), walking ~0.17 m (the
+  front leg's knee ahead; the back leg shows its thigh near the hip), side-on ~0.2 m (the near leg).
+  The fix's range is instead the ``range_quantile`` (0.75) of the cluster points' ranges, the far part
+  of the visible surface, which lies ``surface_offset_m`` (~0.05-0.1 m: a thigh's edge, 0.66 r, or the
+  back leg's hip) in front of the person's ground point in every one of those poses once the band
+  shows the thighs (from ~1.5 m with the Dingo's camera; at 0.5 m only the shins: ``surface_offset_near_m``);
+  its bearing is the cluster centre's;
 * **not occluded**: a nearer surface (nearer than the cluster by more than ``radius_m``) within
   ``clear_m`` of the cluster's edge in bearing may hide part of the legs; the visible part's mean
   would pull the fix toward the unhidden side (a person walking past in front drags a standing
@@ -79,6 +87,11 @@ def leg_cluster(points: np.ndarray, centre: tuple[float, float], cfg: LegsTracki
     return c, inside
 
 
+def cluster_members(points: np.ndarray, c: np.ndarray, cfg: LegsTrackingConfig) -> np.ndarray:
+    """The scan points within ``radius_m`` of a cluster centre ``c``."""
+    return points[((points - c) ** 2).sum(axis=1) <= cfg.radius_m ** 2]
+
+
 def occluded_beside(points: np.ndarray, members: np.ndarray, c: np.ndarray, origin: np.ndarray,
                     cfg: LegsTrackingConfig) -> bool:
     """A scan point nearer than the cluster at ``c`` by more than ``radius_m`` lies within ``clear_m`` (at
@@ -96,12 +109,28 @@ def occluded_beside(points: np.ndarray, members: np.ndarray, c: np.ndarray, orig
     return bool(((rel_p >= lo) & (rel_p <= hi) & (r_p < r_c - cfg.radius_m)).any())
 
 
-def cluster_measurement(c: np.ndarray, origin: np.ndarray, cfg: LegsTrackingConfig) -> tuple[np.ndarray, np.ndarray]:
-    """z (2,) and R (2, 2) in base_link from a cluster centre seen from ``origin`` (the camera's ground point)."""
+def surface_offset(r: float, cfg: LegsTrackingConfig) -> float:
+    """How much farther than the surface's ``range_quantile`` the person's ground point lies at range r: from
+    ``surface_offset_near_m`` at 0.5 m (shins only in view) to ``surface_offset_m`` from 1.5 m (thighs, hips)."""
+    a = min(1.0, max(0.0, r - 0.5))
+    return cfg.surface_offset_near_m + a * (cfg.surface_offset_m - cfg.surface_offset_near_m)
+
+
+def cluster_measurement(c: np.ndarray, origin: np.ndarray, cfg: LegsTrackingConfig,
+                        members: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """z (2,) and R (2, 2) in base_link from a cluster centre ``c`` and its scan points ``members`` seen from
+    ``origin`` (the camera's ground point).
+
+    z = origin + (q + s(q)) e, e the unit bearing of c, q the members' ``range_quantile`` of |p_i - origin|
+    (module docstring: the far part of the visible surface, whatever the gait), s = :func:`surface_offset`;
+    without members the centre's own range stands for q.
+    """
     ray = c - origin
     r = float(np.hypot(*ray))
     e = ray / r if r > 1e-6 else np.array([1.0, 0.0])
-    z = c + cfg.surface_offset_m * e
+    if members is not None and len(members):
+        r = float(np.quantile(np.hypot(members[:, 0] - origin[0], members[:, 1] - origin[1]), cfg.range_quantile))
+    z = origin + (r + surface_offset(r, cfg)) * e
     s_r = math.hypot(cfg.sigma_m, cfg.depth_sigma_rel * r * r)
     s_t = cfg.sigma_m
     E = np.array([[e[0], -e[1]], [e[1], e[0]]])  # columns: along, across the line of sight
@@ -143,9 +172,10 @@ def legs_update(filters: list["GatedUKF"], scan: DepthScan, pose: Pose2D, origin
         d = np.hypot(pred[:, 0] - c[0], pred[:, 1] - c[1])
         if int(np.argmin(d)) != i:  # nearer to another track's prediction: theirs
             continue
-        if occluded_beside(pts, cand[((cand - c) ** 2).sum(axis=1) <= cfg.radius_m ** 2], c, origin, cfg):
+        members = cluster_members(cand, c, cfg)
+        if occluded_beside(pts, members, c, origin, cfg):
             continue
-        z, R = cluster_measurement(c, origin, cfg)
+        z, R = cluster_measurement(c, origin, cfg, members)
         sig = f.sigma_points()
         zsig = odom_to_base_xy(sig[:, :2], pose)  # h(X): the sigma points in base_link
         acc = f.update(z, sig, zsig, R, 1, gate_pair, gate_pair)
