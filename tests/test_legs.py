@@ -16,7 +16,7 @@ from rpfd.perception.config import LegsConfig
 from rpfd.perception.depth_scan import CloseGate, DepthScanner
 from rpfd.tracking.config import LegsTrackingConfig
 from rpfd.tracking.frames import odom_to_base_xy
-from rpfd.tracking.legs import cluster_measurement, cluster_members, leg_cluster, legs_update
+from rpfd.tracking.legs import cluster_measurement, leg_cluster, legs_update
 from rpfd.types import DepthScan, FrameObservations, Pose2D, TargetEstimate
 
 DINGO = CameraConfig(width=640, height=480, fx=615.0, fy=615.0, cx=320.0, cy=240.0, position=(0.0, 0.0, 0.19),
@@ -71,7 +71,7 @@ def test_cluster_measurement_is_the_legs_centre_within_a_few_cm():
         pts = sc.scan(depth_image(DINGO, legs=[(x, y + 0.1), (x, y - 0.1)]), 0.001).points
         found = leg_cluster(pts, (x + 0.25, y - 0.1), lt)  # a prediction 0.27 m off
         assert found is not None
-        z, R = cluster_measurement(found[0], DINGO.t_base[:2], lt, cluster_members(pts, found[0], lt))
+        z, R = cluster_measurement(found[0], DINGO.t_base[:2], lt, found[1])
         assert math.hypot(z[0] - x, z[1] - y) < 0.04, (x, y, z)
         # R: larger along the line of sight than across it (depth error), symmetric positive definite
         e = np.array([x, y]) / math.hypot(x, y)

@@ -12,7 +12,7 @@ from rpfd.sim.depth import DepthScanSim, LegScanSim, capsule_hits, panel_hits
 from rpfd.sim.family import D435_DINGO, member
 from rpfd.sim.scenario import generate
 from rpfd.tracking.config import LegsTrackingConfig
-from rpfd.tracking.legs import cluster_measurement, cluster_members, leg_cluster
+from rpfd.tracking.legs import cluster_measurement, leg_cluster
 
 CAM = D435_DINGO.model()
 
@@ -87,7 +87,7 @@ def test_the_legs_fix_is_the_person_on_every_pose_of_a_simulated_body():
                         pts = sim.scan([(skeleton(x, 0.0, heading, shape, phase, speed), width)]).points
                         found = leg_cluster(pts, (x, 0.0), cfg)
                         assert found is not None
-                        z, _ = cluster_measurement(found[0], o, cfg, cluster_members(pts, found[0], cfg))
+                        z, _ = cluster_measurement(found[0], o, cfg, found[1])
                         errs.append(math.hypot(*(z - o)) - (x - o[0]))
                 pose_means.append(float(np.mean(errs)))
                 assert abs(pose_means[-1]) < 0.1, (stature, heading, speed, pose_means[-1])

@@ -92,7 +92,7 @@ def run_scene(name: str, seed: int, work: Path, pred_error: float, single: dict)
     from rpfd.sim.pixels.cli import load_scene
     from rpfd.sim.pixels.scenes import write_scene
     from rpfd.tracking.config import LegsTrackingConfig
-    from rpfd.tracking.legs import cluster_measurement, cluster_members, leg_cluster
+    from rpfd.tracking.legs import cluster_measurement, leg_cluster
 
     scene = load_scene(name, None)
     out = write_scene(scene, seed, work / f"{name}-s{seed}", depth=True)
@@ -121,9 +121,8 @@ def run_scene(name: str, seed: int, work: Path, pred_error: float, single: dict)
         row = {"scene": name, "seed": seed, "frame": k, "range": r, "loc": {}, "ms": {}}
         # (c) depth: scan + the cluster next to the prediction
         t0 = time.perf_counter()
-        pts = scanner.scan(dep, 0.001).points
-        found = leg_cluster(pts, (pred[0], pred[1]), lt)
-        loc = None if found is None else cluster_measurement(found[0], origin, lt, cluster_members(pts, found[0], lt))[0]
+        found = leg_cluster(scanner.scan(dep, 0.001).points, (pred[0], pred[1]), lt)
+        loc = None if found is None else cluster_measurement(found[0], origin, lt, found[1])[0]
         row["ms"]["depth"], row["loc"]["depth"] = 1e3 * (time.perf_counter() - t0), loc
         # (d) low-score detections of the default pass (its cost is the default pass's: 0 extra)
         pbox = predicted_box(cam, pred)

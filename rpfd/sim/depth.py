@@ -34,12 +34,22 @@ from rpfd.perception.depth_scan import DepthScanner
 from rpfd.types import DepthScan
 
 
+STEREO_FOCAL_PX = 400.0  # a D435's depth focal length at 640 x 480 (~385-430 px)
+STEREO_BASELINE_M = 0.05  # a D435's stereo baseline
+
+
+def stereo_gain(subpixel: float, focal_px: float = STEREO_FOCAL_PX, baseline_m: float = STEREO_BASELINE_M) -> float:
+    """A stereo camera's depth error std per m^2 of depth: sigma_z = z^2 sigma_d / (f_d B), sigma_d = ``subpixel``."""
+    return subpixel / (focal_px * baseline_m)
+
+
 class DepthScanSim(Section):
     """The simulated depth stream's scan (scenario key ``depth``): its error model and the scan's settings."""
 
     subpixel: float = Field(0.1, ge=0, le=2, description="stereo matching error std, px (0 = exact depth)")
-    focal_px: float = Field(400.0, gt=0, description="depth camera focal length, px (a D435 at 640 x 480: ~385-430)")
-    baseline_m: float = Field(0.05, gt=0, description="stereo baseline, m (D435: 0.05)")
+    focal_px: float = Field(STEREO_FOCAL_PX, gt=0, description="depth camera focal length, px (a D435 at 640 x 480: "
+                            "~385-430)")
+    baseline_m: float = Field(STEREO_BASELINE_M, gt=0, description="stereo baseline, m (D435: 0.05)")
     thigh_width_frac: float = Field(0.17, gt=0, le=0.5, description="thigh radius per m of the person's width")
     shank_width_frac: float = Field(0.12, gt=0, le=0.5, description="shank radius per m of the person's width")
     trunk_width_frac: float = Field(0.22, gt=0, le=0.6, description="trunk front-to-back half-depth per m of width")
@@ -153,7 +163,7 @@ class LegScanSim:
         z = np.where(np.isfinite(t), t, 0.0)
         s = self.spec
         if s.subpixel > 0 and rng is not None:
-            z = z + rng.standard_normal(len(z)) * z * z * (s.subpixel / (s.focal_px * s.baseline_m))
+            z = z + rng.standard_normal(len(z)) * z * z * stereo_gain(s.subpixel, s.focal_px, s.baseline_m)
             z = np.where(t < np.inf, np.maximum(z, 0.0), 0.0)
         img = np.zeros((self.camera.height, self.camera.width), dtype=np.float32)
         img[self._vv[self._cast], self._uu[self._cast]] = z
@@ -164,4 +174,4 @@ class LegScanSim:
         return self.scanner.scan(self.depth_image(people, panels, rng), 1.0)
 
 
-__all__ = ["DepthScanSim", "LegScanSim", "capsule_hits", "panel_hits", "person_capsules"]
+__all__ = ["DepthScanSim", "LegScanSim", "capsule_hits", "panel_hits", "person_capsules", "stereo_gain"]

@@ -60,8 +60,9 @@ if TYPE_CHECKING:
 
 
 def leg_cluster(points: np.ndarray, centre: tuple[float, float], cfg: LegsTrackingConfig
-                ) -> tuple[np.ndarray, int] | None:
-    """The legs near ``centre``: (centre (2,), number of points) or None (too few points, or not free-standing)."""
+                ) -> tuple[np.ndarray, np.ndarray] | None:
+    """The legs near ``centre``: (centre (2,), its member points (M, 2): those within ``radius_m`` of it) or None
+    (too few points, or not free-standing)."""
     if len(points) < cfg.min_points:
         return None
     c = np.asarray(centre, dtype=float)
@@ -78,18 +79,14 @@ def leg_cluster(points: np.ndarray, centre: tuple[float, float], cfg: LegsTracki
             break
         c = c_new
     d2 = ((points - c) ** 2).sum(axis=1)
-    inside = int((d2 <= r2).sum())
+    members = d2 <= r2
+    inside = int(members.sum())
     if inside < cfg.min_points:
         return None
     ring = int(((d2 > r2) & (d2 <= (cfg.radius_m + cfg.clear_m) ** 2)).sum())
     if ring > cfg.max_ring_frac * inside:
         return None
-    return c, inside
-
-
-def cluster_members(points: np.ndarray, c: np.ndarray, cfg: LegsTrackingConfig) -> np.ndarray:
-    """The scan points within ``radius_m`` of a cluster centre ``c``."""
-    return points[((points - c) ** 2).sum(axis=1) <= cfg.radius_m ** 2]
+    return c, points[members]
 
 
 def occluded_beside(points: np.ndarray, members: np.ndarray, c: np.ndarray, origin: np.ndarray,
@@ -168,11 +165,10 @@ def legs_update(filters: list["GatedUKF"], scan: DepthScan, pose: Pose2D, origin
         found = leg_cluster(cand, (pred[i, 0], pred[i, 1]), cfg)
         if found is None:
             continue
-        c, _ = found
+        c, members = found
         d = np.hypot(pred[:, 0] - c[0], pred[:, 1] - c[1])
         if int(np.argmin(d)) != i:  # nearer to another track's prediction: theirs
             continue
-        members = cluster_members(cand, c, cfg)
         if occluded_beside(pts, members, c, origin, cfg):
             continue
         z, R = cluster_measurement(c, origin, cfg, members)

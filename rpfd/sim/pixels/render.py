@@ -54,6 +54,7 @@ import cv2
 import numpy as np
 
 from rpfd.geometry import CameraModel
+from rpfd.sim.depth import STEREO_BASELINE_M, STEREO_FOCAL_PX, stereo_gain
 from rpfd.sim.pixels.photos import CutoutFrame
 from rpfd.types import Pose2D
 
@@ -268,8 +269,8 @@ class FrameRender:
     views: dict[int, BillboardView]
 
 
-def stereo_noise(depth: np.ndarray, rng: np.random.Generator, subpixel: float, focal_px: float = 400.0,
-                 baseline_m: float = 0.05, blur_px: float = 1.5) -> np.ndarray:
+def stereo_noise(depth: np.ndarray, rng: np.random.Generator, subpixel: float, focal_px: float = STEREO_FOCAL_PX,
+                 baseline_m: float = STEREO_BASELINE_M, blur_px: float = 1.5) -> np.ndarray:
     """``depth`` (float m, 0 = no surface) with a stereo camera's error (module docstring): each pixel moved
     by sigma_z = z^2 subpixel / (focal_px baseline_m) times a unit-variance field correlated over ``blur_px``.
     ``subpixel`` 0: the depth unchanged."""
@@ -280,7 +281,7 @@ def stereo_noise(depth: np.ndarray, rng: np.random.Generator, subpixel: float, f
         field = cv2.GaussianBlur(field, (0, 0), blur_px)
         field *= float(2.0 * math.sqrt(math.pi) * blur_px)  # a blurred unit white field has variance 1/(4 pi b^2)
     z = depth.astype(np.float32)
-    out = z + field * (z * z) * np.float32(subpixel / (focal_px * baseline_m))
+    out = z + field * (z * z) * np.float32(stereo_gain(subpixel, focal_px, baseline_m))
     return np.where(z > 0, np.maximum(out, 0.0), 0.0).astype(np.float32)
 
 
